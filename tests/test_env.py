@@ -1,0 +1,167 @@
+"""The batched training environment: shapes, rsl-rl contract, modes, terrains, resets, pushes,
+bad input, instability handling."""
+import numpy as np
+import pytest
+import torch
+
+from tumbler_app.sim.env import CRITIC_DIM, EnvConfig, TumblerEnv
+from tumbler_app.sim.modes import MODES, heading_yaw, world_to_heading
+from tumbler_app.sim.observations import quat_to_rot
+
+
+def make(**kw):
+    base = dict(mode="hind", num_envs=16, threads=1, seed=0)
+    base.update(kw)
+    return TumblerEnv(EnvConfig(**base))
+
+
+def test_observation_groups_and_fresh_tensors():
+    env = make()
+    o1 = env.get_observations()
+    assert o1["policy"].shape == (16, 45) and o1["history"].shape == (16, 180)
+    assert o1["critic"].shape == (16, CRITIC_DIM) and o1["estimator_target"].shape == (16, 6)
+    o2, rew, done, extras = env.step(torch.zeros(16, 12))
+    assert rew.shape == (16,) and done.shape == (16,) and extras["time_outs"].shape == (16,)
+    # rsl-rl keeps the previous observation: a step must not mutate it
+    before = o1["policy"].clone()
+    env.step(torch.zeros(16, 12))
+    assert torch.equal(o1["policy"], before)
+    assert o2["policy"].data_ptr() != o1["policy"].data_ptr()
+    # history: the newest frame is the current observation, the one before it the last one
+    o3, *_ = env.step(torch.zeros(16, 12))
+    fresh = env._episode_length > 1
+    np.testing.assert_allclose(o3["history"][fresh, -45:], o3["policy"][fresh])
+
+
+@pytest.mark.parametrize("mode", ["quad", "hind", "front"])
+@pytest.mark.parametrize("terrain", ["plane", "slope", "uneven4", "uneven8", "soft"])
+def test_random_rollout_every_mode_and_terrain_is_clean(mode, terrain):
+    env = make(mode=mode, terrain=terrain, num_envs=8)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(40):
+        obs, rew, done, extras = env.step(torch.randn(8, 12, generator=gen))
+        for v in obs.values():
+            assert torch.isfinite(v).all()
+        assert torch.isfinite(rew).all() and (rew >= 0).all()
+    assert env.physics.warnings() == 0       # no MuJoCo warnings
+    assert env.unstable_resets == 0
+
+
+def test_quad_stance_stands_under_zero_actions():
+    env = make(mode="quad", randomize=False, pushes=False, noise=False, reset_shares=(1.0, 0.0, 0.0))
+    for _ in range(100):
+        env.step(torch.zeros(16, 12))
+    q = env._measure()
+    assert (q["base_height"] > 0.24).all() and (q["up_cos"] > 0.95).all()
+    assert not q["trunk_contact"].any()
+    # standing still: CoM above the support polygon, a small lean and handle
+    assert (q["theta"] < 0.1).all() and (q["handle"] < 0.03).all()
+
+
+def test_hind_stance_reset_is_nose_up():
+    env = make(mode="hind", reset_shares=(0.0, 1.0, 0.0), pushes=False)
+    q = env._measure()
+    assert (q["up_cos"] > 0.9).all()          # body x axis points up
+    assert (q["base_height"] > 0.45).all()
+
+
+def test_fallen_resets_lie_on_side_or_back_and_are_not_terminated_at_once():
+    env = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False)
+    for _ in range(30):
+        _, _, done, _ = env.step(torch.zeros(16, 12))
+        assert not done.any()                 # grace period for getting up
+    q = env._measure()
+    assert (np.abs(q["rot"][:, 2, 2]) < 0.8).all() or (q["rot"][:, 2, 2] < 0).any()
+
+
+def test_trunk_contact_terminates_unless_disabled():
+    for flag in (True, False):
+        env = make(mode="quad", reset_shares=(1.0, 0.0, 0.0), pushes=False, terminate_on_contact=flag)
+        env.physics.state[:, env.base_qpos[3:7]] = [0.0, 1.0, 0.0, 0.0]   # upside down
+        env.physics.state[:, env.base_qpos[2]] = 0.12
+        dones = torch.zeros(16, dtype=torch.bool)
+        for _ in range(20):
+            _, _, d, ex = env.step(torch.zeros(16, 12))
+            dones |= d & ~ex["time_outs"]
+        assert bool(dones.all()) == flag
+
+
+def test_timeouts_are_reported():
+    env = make(episode_s=0.2, num_envs=4)
+    for _ in range(9):
+        _, _, d, ex = env.step(torch.zeros(4, 12))
+    _, _, d, ex = env.step(torch.zeros(4, 12))
+    assert ex["time_outs"].any() and d[ex["time_outs"]].all()
+
+
+def test_push_api_kicks_the_base():
+    env = make(mode="quad", reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False, noise=False)
+    for _ in range(50):
+        env.step(torch.zeros(16, 12))
+    v0 = env._measure()["v_world"][:, :2].copy()
+    env.push([0, 1], direction_xy=[0.0, 1.0], magnitude=1.5)
+    env.step(torch.zeros(16, 12))
+    dv = env._measure()["v_world"][:, :2] - v0
+    assert dv[0, 1] > 0.8 and dv[1, 1] > 0.8      # kicked envs move along +y
+    assert np.abs(dv[2:, 1]).max() < 0.2           # the others do not
+
+
+def test_unstable_physics_is_reset_and_never_reaches_observations():
+    env = make()
+    env.physics.state[3, env.physics.qvel] = np.nan
+    obs, rew, done, _ = env.step(torch.zeros(16, 12))
+    assert env.unstable_resets == 1 and bool(done[3])
+    for v in obs.values():
+        assert torch.isfinite(v).all()
+    env.physics.state[5, env.physics.qvel.start] = 1e6
+    env.step(torch.zeros(16, 12))
+    assert env.unstable_resets == 2
+
+
+def test_bad_input_is_a_clear_error():
+    with pytest.raises(ValueError, match="mode"):
+        make(mode="tripod")
+    with pytest.raises(ValueError, match="terrain"):
+        make(terrain="lava")
+    with pytest.raises(ValueError, match="num_envs"):
+        make(num_envs=0)
+    with pytest.raises(ValueError, match="num_envs"):
+        make(num_envs=-3)
+    env = make(num_envs=4)
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(torch.full((4, 12), float("nan")))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(torch.zeros(3, 12))
+
+
+def test_commands_and_heading_frame_convention():
+    """vx is along the mode's forward axis projected on the ground, in every mode."""
+    # hind stance facing world +x: nose up, belly (-z body) towards +x
+    pitch = -np.pi / 2
+    quat = np.array([[np.cos(pitch / 2), 0, np.sin(pitch / 2), 0]])
+    rot = quat_to_rot(quat)
+    assert heading_yaw(rot, MODES["hind"])[0] == pytest.approx(0.0, abs=1e-9)
+    quat = np.array([[np.cos(-pitch / 2), 0, np.sin(-pitch / 2), 0]])   # nose down
+    assert heading_yaw(quat_to_rot(quat), MODES["front"])[0] == pytest.approx(0.0, abs=1e-9)
+    v = world_to_heading(np.array([[0.0, 1.0, 0.0]]), np.array([np.pi / 2]))
+    np.testing.assert_allclose(v, [[1.0, 0.0, 0.0]], atol=1e-12)
+
+
+def test_domain_randomisation_changes_the_models():
+    env = make(num_envs=8)
+    masses = np.array([m.body_mass[1] for m in env.physics.models])
+    friction = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models])
+    assert masses.std() > 0.05 and friction.std() > 0.05
+    assert (env.dr.latency >= 0).all() and (env.dr.latency <= 3).all()
+    plain = make(num_envs=8, randomize=False)
+    assert len({m.body_mass[1] for m in plain.physics.models}) == 1
+
+
+def test_latency_delays_the_applied_target():
+    env = make(num_envs=3, randomize=False)
+    env.dr.latency[:] = [0, 2, 6]
+    env.targets[:, 0], env.targets[:, 1], env.targets[:, 2] = 1.0, 2.0, 3.0
+    c = env._latency_control()[:, :, 0]
+    np.testing.assert_allclose(c[0], [1, 1, 1, 1])
+    np.testing.assert_allclose(c[1], [2, 2, 1, 1])
+    np.testing.assert_allclose(c[2], [3, 3, 2, 2])

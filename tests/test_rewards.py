@@ -1,0 +1,66 @@
+"""Reward terms against hand-computed cases, and the mode tables."""
+import numpy as np
+import pytest
+
+from tumbler_app import rewards as R
+
+
+def inputs(**kw):
+    b = 2
+    base = dict(mode="hind", command=np.zeros((b, 3)), vel_heading=np.zeros((b, 3)), yaw_rate=np.zeros(b),
+                vel_up=np.zeros(b), ang_vel_tilt=np.zeros((b, 2)), action=np.zeros((b, 12)),
+                prev_action=np.zeros((b, 12)), q_dev=np.zeros((b, 12)), up_cos=np.ones(b),
+                base_height=np.full(b, 0.55), target_height=0.55, feet_force=np.zeros((b, 4)),
+                feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
+                air_time=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
+                collisions=np.zeros(b), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b))
+    base.update(kw)
+    return R.RewardInputs(**base)
+
+
+def test_tracking_is_one_at_zero_error_and_gaussian_otherwise():
+    s = inputs(command=np.array([[0.5, 0, 0], [0.5, 0, 0]]), vel_heading=np.array([[0.5, 0, 0], [0.0, 0, 0]]))
+    np.testing.assert_allclose(R.tracking_lin_vel(s), [1.0, np.exp(-0.25 / 0.25)])
+
+
+def test_lifted_foot_force_counts_only_lifted_feet():
+    s = inputs(feet_force=np.array([[10.0, 5.0, 60.0, 60.0], [0, 0, 60, 60]]))
+    np.testing.assert_allclose(R.lifted_foot_force(s), [15.0, 0.0])
+
+
+def test_orientation_is_one_sided():
+    s = inputs(up_cos=np.array([1.0, -1.0]))
+    np.testing.assert_allclose(R.orientation(s), [1.0, 0.0])
+
+
+def test_air_time_rewards_long_steps_of_stance_feet_when_moving():
+    s = inputs(command=np.array([[0.5, 0, 0], [0.0, 0, 0]]), first_contact=np.array([[True, False, True, False]] * 2),
+               air_time=np.array([[0.9, 0, 0.5, 0]] * 2))
+    # only the rear (stance) foot counts in hind mode: 0.5 - 0.3; no reward without a command
+    np.testing.assert_allclose(R.feet_air_time(s), [0.2, 0.0])
+
+
+def test_stability_terms_follow_the_equations():
+    th = np.array([0.2, 0.0])
+    s = inputs(theta=th, pendulum_length=np.array([0.5, 0.5]), handle=np.array([0.1, 0.0]))
+    np.testing.assert_allclose(R.vhip_angle(s), th ** 2)
+    np.testing.assert_allclose(R.vhip_acceleration(s), np.sin(th) ** 2 / 0.25)
+    np.testing.assert_allclose(R.cart_table_handle(s), [0.1, 0.0])
+
+
+def test_quad_has_no_lifting_terms_and_ablations_drop_groups():
+    assert "lifted_foot_force" not in R.SCALES["quad"] and "lifted_foot_force" in R.SCALES["hind"]
+    for group in ("r3", "r5"):
+        t = R.scales_for("hind", f"no-{group}")
+        assert not set(R.GROUPS[group]) & set(t)
+        assert set(R.GROUPS["r1"]) <= set(t)
+    with pytest.raises(ValueError):
+        R.scales_for("hind", "no-r9")
+    assert set(R.TERMS) == {t for g in R.GROUPS.values() for t in g}
+
+
+def test_total_is_scaled_by_dt_and_clipped_at_zero():
+    s = inputs(collisions=np.array([100.0, 0.0]))
+    total, parts = R.total_reward(s, R.SCALES["hind"], 0.02)
+    assert total[0] == 0.0 and total[1] > 0
+    assert set(parts) == set(R.SCALES["hind"])

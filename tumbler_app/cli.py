@@ -1,0 +1,45 @@
+"""`tumbler serve | train | eval | bench | export`.  Each subcommand lives in its own module;
+this file only parses and dispatches, importing the heavy parts lazily."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+# (subcommand, module, add-args function, run function, help)
+COMMANDS = (
+    ("serve", "tumbler_app.app.serve", "add_serve_args", "run_serve", "browser teleop of the simulated Go1"),
+    ("train", "tumbler_app.learn.train", "add_train_args", "run_train", "train a TumblerNet policy"),
+    ("eval", "tumbler_app.eval.cli", "add_eval_args", "run_eval", "evaluate checkpoints (paper experiments)"),
+    ("bench", "tumbler_app.sim.bench", "add_bench_args", "run_bench", "simulation speed: env vs raw mj_step"),
+    ("export", "tumbler_app.learn.export", "add_export_args", "run_export", "export a checkpoint to TorchScript/ONNX"),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tumbler", description="TumblerNet teleop simulator for the Unitree Go1")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, module, add_args, run, help_text in COMMANDS:
+        p = sub.add_parser(name, help=help_text)
+        getattr(importlib.import_module(module), add_args)(p)
+        p.set_defaults(_run=(module, run))
+    return parser
+
+
+def main(argv=None) -> int:
+    os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")   # rsl-rl imports GitPython
+    args = build_parser().parse_args(argv)
+    module, run = args._run
+    try:
+        return int(getattr(importlib.import_module(module), run)(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, PermissionError, OSError) as e:
+        print(f"tumbler {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

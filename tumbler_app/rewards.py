@@ -1,0 +1,189 @@
+"""Reward terms, one small function each, grouped r1..r5 as in the paper (Table S2), and one
+scale table per mode.  The total is sum(scale * term) * dt, clipped at 0 (the authors' code).
+
+Every term reads a `RewardInputs` batch and returns a (B,) array; sign and weight live in the
+tables, so a term reads like its equation.  Departures from the authors' scales (facts.md §2) are
+commented where they are made.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .balance import GRAVITY
+
+TRACKING_SIGMA = 0.25
+AIR_TIME_TARGET = {"quad": 0.25, "hind": 0.3, "front": 0.3}
+
+
+@dataclass
+class RewardInputs:
+    mode: str
+    command: np.ndarray        # (B, 3) vx, vy (heading frame, m/s), yaw rate (rad/s)
+    vel_heading: np.ndarray    # (B, 3) base linear velocity in the heading frame
+    yaw_rate: np.ndarray       # (B,) world-z angular velocity
+    vel_up: np.ndarray         # (B,) base linear velocity along the mode's up body axis
+    ang_vel_tilt: np.ndarray   # (B, 2) world x, y angular velocity (tipping rates)
+    action: np.ndarray         # (B, 12)
+    prev_action: np.ndarray    # (B, 12)
+    q_dev: np.ndarray          # (B, 12) q - q_default
+    up_cos: np.ndarray         # (B,) cos(mode up axis, world z)
+    base_height: np.ndarray    # (B,) above the ground
+    target_height: float
+    feet_force: np.ndarray     # (B, 4) normal force (N)
+    feet_contact: np.ndarray   # (B, 4) bool
+    first_contact: np.ndarray  # (B, 4) bool, touched down this step
+    air_time: np.ndarray       # (B, 4) seconds in the air before this step's touchdown
+    lifted: np.ndarray         # (4,) feet that must stay up in this mode
+    collisions: np.ndarray     # (B,) thigh / calf ground contacts
+    theta: np.ndarray          # (B,) VHIP angle (eq. 10)
+    pendulum_length: np.ndarray  # (B,) |CoM - CoP|
+    handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)
+
+
+def _moving(s: RewardInputs) -> np.ndarray:
+    return np.linalg.norm(s.command[:, :2], axis=1) > 0.1
+
+
+# r1: command tracking -------------------------------------------------------------------
+def tracking_lin_vel(s):
+    err = ((s.command[:, :2] - s.vel_heading[:, :2]) ** 2).sum(axis=1)
+    return np.exp(-err / TRACKING_SIGMA)
+
+
+def tracking_ang_vel(s):
+    return np.exp(-((s.command[:, 2] - s.yaw_rate) ** 2) / TRACKING_SIGMA)
+
+
+# r2: collision avoidance ------------------------------------------------------------------
+def collision(s):
+    return s.collisions.astype(float)
+
+
+# r3: smoothness -----------------------------------------------------------------------------
+def lin_vel_up(s):
+    """v_x^2 of the paper: velocity along the vertical body axis (bouncing)."""
+    return s.vel_up ** 2
+
+
+def ang_vel_tilt(s):
+    """|w_yz|^2 of the paper: angular velocity that tips the up axis."""
+    return (s.ang_vel_tilt ** 2).sum(axis=1)
+
+
+def action_rate(s):
+    return ((s.action - s.prev_action) ** 2).sum(axis=1)
+
+
+# Authors: front hips 0.05, rear hips 0.15, thighs and calves 0.05 (relative to 0.05 -> 1, 3, 1).
+_POSE_WEIGHTS = np.array([1, 1, 1, 1, 1, 1, 3, 1, 1, 3, 1, 1], dtype=float)
+
+
+def joint_deviation(s):
+    """sum_j |q_j - q_default_j|, rear hips weighted x3 as in the authors' code."""
+    return (np.abs(s.q_dev) * _POSE_WEIGHTS).sum(axis=1)
+
+
+# r4: bipedal encouragement ------------------------------------------------------------------
+def orientation(s):
+    """|G_xy|^2 of the paper made one-sided: ((1 + cos)/2)^2 is 1 with the mode's up axis
+    vertical and 0 upside down.  The authors' 1 - g_z^2 also rewards lying on the side."""
+    return (0.5 * (1.0 + s.up_cos)) ** 2
+
+
+def lifted_foot_force(s):
+    """Normal force on feet that must stay up (N): ||F_FR|| + ||F_FL|| in hind mode."""
+    return (s.feet_force * s.lifted).sum(axis=1)
+
+
+def feet_air_time(s):
+    """sum_f (t_air,f - target) at touchdown of the stance feet, only while a speed is commanded."""
+    stance = ~s.lifted
+    gain = ((s.air_time - AIR_TIME_TARGET[s.mode]) * s.first_contact * stance).sum(axis=1)
+    return gain * _moving(s)
+
+
+def base_height(s):
+    return (s.base_height - s.target_height) ** 2
+
+
+def single_support(s):
+    """Bipedal stepping bonus (facts.md §5: walking on two legs has to pay): exactly one stance
+    foot on the ground while a speed is commanded and the robot is upright."""
+    stance = ~s.lifted
+    on_ground = (s.feet_contact & stance).sum(axis=1)
+    return ((on_ground == 1) & _moving(s) & (s.up_cos > 0.8)).astype(float)
+
+
+# r5: stability (CoM-CoP) ---------------------------------------------------------------------
+def vhip_angle(s):
+    """|theta|^2 (eq. 10)."""
+    return s.theta ** 2
+
+
+def vhip_acceleration(s):
+    """theta_ddot^2 / g^2 from eq. 11: sin^2(theta) / L^2 (authors' form, g folded into the scale)."""
+    return np.sin(s.theta) ** 2 / np.maximum(s.pendulum_length, 0.05) ** 2
+
+
+def cart_table_handle(s):
+    """|c_xy| (eq. 12)."""
+    return s.handle
+
+
+TERMS = {f.__name__: f for f in (
+    tracking_lin_vel, tracking_ang_vel, collision, lin_vel_up, ang_vel_tilt, action_rate, joint_deviation,
+    orientation, lifted_foot_force, feet_air_time, base_height, single_support,
+    vhip_angle, vhip_acceleration, cart_table_handle)}
+
+GROUPS = {
+    "r1": ("tracking_lin_vel", "tracking_ang_vel"),
+    "r2": ("collision",),
+    "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
+    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "single_support"),
+    "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
+}
+
+# Authors' rear-leg scales (facts.md §2) with these departures:
+#  - tracking_lin_vel 1.5 (1.0): bipedal walking must outweigh the risk of stepping (facts.md §5).
+#  - orientation 1.0 (0.8) on the one-sided form; the authors' extra g_z^2 -0.03 term is folded in.
+#  - lifted_foot_force -0.03 per N on the summed lifted-foot forces (authors: -0.03 each + -0.03 sum).
+#  - single_support 0.3: new, from our measurements (facts.md §5).
+#  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
+#    stronger pull helps the robot rear up in fewer samples.
+_BIPED = {
+    "tracking_lin_vel": 1.5, "tracking_ang_vel": 0.6,
+    "collision": -1.0,
+    "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
+    "orientation": 1.0, "lifted_foot_force": -0.03, "feet_air_time": 1.0, "base_height": -2.0,
+    "single_support": 0.3,
+    "vhip_angle": -0.1, "vhip_acceleration": -1e-4, "cart_table_handle": -0.1,
+}
+# Quadrupedal: the same rewards without the lifting terms (paper, "Transition between ...").
+_QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "single_support")},
+         "tracking_lin_vel": 1.0, "tracking_ang_vel": 0.5, "base_height": -2.0, "lin_vel_up": -2.0}
+
+SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
+
+
+def scales_for(mode: str, ablation: str = "none") -> dict:
+    """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5."""
+    table = dict(SCALES[mode])
+    if ablation in ("no-r3", "no-r5"):
+        for term in GROUPS[ablation[3:]]:
+            table.pop(term, None)
+    elif ablation not in ("none", "vanilla"):
+        raise ValueError(f"unknown ablation {ablation!r}; choose none, vanilla, no-r3, no-r5")
+    return table
+
+
+def total_reward(s: RewardInputs, scales: dict, dt: float) -> tuple[np.ndarray, dict]:
+    """sum_i w_i r_i * dt, clipped at 0; also each term's mean contribution for logging."""
+    total = np.zeros(s.command.shape[0])
+    parts = {}
+    for name, w in scales.items():
+        r = w * TERMS[name](s) * dt
+        total += r
+        parts[name] = float(r.mean())
+    return np.clip(total, 0.0, None), parts

@@ -1,0 +1,410 @@
+"""The batched TumblerNet training environment (rsl-rl-lib 5.5.1 VecEnv).
+
+One control step (50 Hz) = 4 physics steps of 5 ms.  Per step: actions -> joint targets (with
+per-env latency) -> batched MuJoCo rollout -> sensors -> balance quantities -> rewards ->
+terminations / timeouts -> resets -> observations.  All of it is numpy over the env axis.
+
+Observation groups returned to rsl-rl (fresh tensors every step):
+  policy           o_t (45), with training noise
+  history          the last 4 frames of o_t (180), oldest first: the estimator's input
+  critic           clean o_t (45) + privileged state (see PRIVILEGED_DIM)
+  estimator_target true body velocity (3, m/s, base frame) + true CoM-CoP vector (3, m, base frame)
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from .. import balance
+from ..rewards import RewardInputs, scales_for, total_reward
+from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
+from . import observations as ob
+from .modes import MODES, get_mode, heading_yaw, up_alignment, world_to_heading
+from .randomization import PRIVILEGED_DR_DIM, DomainRandomization, RandomizationRanges
+
+CONTROL_DT = 0.02
+SUBSTEPS = 4
+CONTACT_N = 1.0           # a foot is in contact above 1 N
+MAX_QVEL = 100.0          # beyond this (rad/s or m/s) the physics has gone unstable
+# privileged: body vel (3), CoM-CoP base (3), feet heights (4), contacts (4), push xy (2), theta,
+# handle (2), DR parameters
+PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM
+CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
+
+
+@dataclass
+class EnvConfig:
+    mode: str = "hind"
+    num_envs: int = 1024
+    terrain: str = "plane"
+    seed: int = 0
+    threads: int = 2
+    ablation: str = "none"                 # none | no-r3 | no-r5 (reward groups dropped)
+    randomize: bool = True
+    noise: bool = True
+    pushes: bool = True
+    push_interval_s: float = 8.0
+    push_max: float = 1.0                  # m/s velocity kick, random horizontal direction
+    episode_s: float = 20.0
+    command_interval_s: float = 10.0
+    command_range: tuple = ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0))   # vx, vy, yaw rate (authors)
+    zero_command_below: float = 0.2        # linear commands with norm < 0.2 are zeroed (authors)
+    reset_shares: tuple = (0.8, 0.1, 0.1)  # quadruped stance, this mode's stance, fallen pose
+    terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
+    fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
+    latency_substeps: tuple = (0, 3)
+
+    def validate(self) -> None:
+        get_mode(self.mode)
+        parse_terrain(self.terrain)
+        if not isinstance(self.num_envs, int) or self.num_envs <= 0:
+            raise ValueError(f"num_envs must be a positive integer, got {self.num_envs!r}")
+        if self.threads <= 0:
+            raise ValueError(f"threads must be positive, got {self.threads!r}")
+        if abs(sum(self.reset_shares) - 1.0) > 1e-6 or min(self.reset_shares) < 0:
+            raise ValueError(f"reset_shares must be non-negative and sum to 1, got {self.reset_shares}")
+        if not 0 <= self.latency_substeps[0] <= self.latency_substeps[1] <= 2 * SUBSTEPS:
+            raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
+        scales_for(self.mode, self.ablation)
+
+
+class TumblerEnv:
+    """rsl-rl VecEnv of N Go1s in one mode on one terrain (duck-typed: rsl-rl only calls the
+    VecEnv methods and attributes)."""
+
+    num_actions = 12
+
+    def __init__(self, cfg: EnvConfig | None = None, **overrides):
+        cfg = cfg or EnvConfig()
+        for k, v in overrides.items():
+            setattr(cfg, k, v)
+        cfg.validate()
+        self.config = cfg
+        self.cfg = asdict(cfg)
+        self.device = "cpu"
+        self.mode = get_mode(cfg.mode)
+        self.num_envs = n = cfg.num_envs
+        self.rng = np.random.default_rng(cfg.seed)
+        terrain = parse_terrain(cfg.terrain, seed=cfg.seed)
+        self.model = build_model(terrain)
+        self.ground = GroundHeight(terrain, self.model)
+        self.terrain = terrain
+        self.layout = SensorLayout.of(self.model)
+        self.index = RobotIndex.of(self.model)
+        from .stepper import BatchedPhysics
+        self.physics = BatchedPhysics(self.model, n, SUBSTEPS, cfg.threads)
+        ranges = RandomizationRanges(latency_substeps=cfg.latency_substeps) if cfg.randomize else None
+        self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
+        self.scales = scales_for(cfg.mode, cfg.ablation)
+        self.q_default = np.array(names.DEFAULT_POSE)
+        self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))
+        self._episode_length = np.zeros(n, dtype=np.int64)
+        self.episode_length_buf = torch.from_numpy(self._episode_length)  # shares memory
+        self.qadr = self.physics.qpos.start + self.index.qpos_adr
+        self.vadr = self.physics.qvel.start + self.index.qvel_adr
+        self.base_qpos = self.physics.qpos.start + np.arange(7)
+        self.base_qvel = self.physics.qvel.start + np.arange(6)
+        self.jnt_range = self.model.jnt_range[[self.model.actuator_trnid[a, 0] for a in self.index.actuator_ids]]
+        # per-env buffers
+        self.actions = np.zeros((n, 12))
+        self.prev_actions = np.zeros((n, 12))
+        self.targets = np.tile(self.q_default, (n, 3, 1))       # current, previous, before that
+        self.commands = np.zeros((n, 3))
+        self.command_timer = np.zeros(n)
+        self.push_timer = np.zeros(n)
+        self.last_push = np.zeros((n, 2))
+        self.air_time = np.zeros((n, 4))
+        self.last_contact = np.zeros((n, 4), dtype=bool)
+        self.grace_steps = np.zeros(n, dtype=np.int64)
+        self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
+        self.clean_obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
+        self.history = np.zeros((n, ob.HISTORY_DIM), dtype=np.float32)
+        self.privileged = np.zeros((n, PRIVILEGED_DIM), dtype=np.float32)
+        self.estimator_target = np.zeros((n, ob.ESTIMATE_DIM), dtype=np.float32)
+        self.unstable_resets = 0
+        self.episode_sums: dict = {}
+        self.reset_all()
+
+    # ---------------------------------------------------------------- public VecEnv API
+    def get_observations(self) -> TensorDict:
+        # fresh tensors every call: rsl-rl keeps a reference to the previous observation
+        return TensorDict({
+            "policy": torch.from_numpy(self.obs.copy()),
+            "history": torch.from_numpy(self.history.copy()),
+            "critic": torch.from_numpy(np.concatenate([self.clean_obs, self.privileged], axis=1)),
+            "estimator_target": torch.from_numpy(self.estimator_target.copy()),
+        }, batch_size=[self.num_envs])
+
+    def step(self, actions):
+        a = actions.detach().cpu().numpy() if torch.is_tensor(actions) else np.asarray(actions, float)
+        if a.shape != (self.num_envs, 12):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 12), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"actions contain NaN or inf in {int((~np.isfinite(a).all(1)).sum())} envs")
+        self.prev_actions[:] = self.actions
+        self.actions[:] = np.clip(a, -ob.ACTION_CLIP, ob.ACTION_CLIP)
+        self.targets[:, 2] = self.targets[:, 1]
+        self.targets[:, 1] = self.targets[:, 0]
+        self.targets[:, 0] = ob.actions_to_targets(self.actions, self.q_default) + self.dr.joint_offset
+        time_before = self.physics.state[:, 0].copy()
+        self.physics.step(self._latency_control())
+        self._episode_length += 1
+        self._advance_timers()
+
+        unstable = self._unstable_rows(time_before)
+        q = self._measure()
+        terminated, timed_out = self._done_flags(q)
+        terminated |= unstable
+        rew, parts = total_reward(self._reward_inputs(q), self.scales, CONTROL_DT)
+        rew[unstable] = 0.0
+        for k, v in parts.items():
+            self.episode_sums[k] = self.episode_sums.get(k, 0.0) + v
+        dones = terminated | timed_out
+        done_rows = np.flatnonzero(dones)
+        log = {"/upright": float((q["up_cos"] > 0.8).mean()), "/unstable_resets": float(self.unstable_resets)}
+        log.update({f"/reward/{k}": v for k, v in parts.items()})
+        if len(done_rows):
+            self._reset_rows(done_rows)
+            q = self._measure()
+        self._write_observations(q)
+        extras = {"time_outs": torch.from_numpy(timed_out & ~terminated), "log": log}
+        return self.get_observations(), torch.from_numpy(rew.astype(np.float32)), torch.from_numpy(dones), extras
+
+    def reset_all(self) -> None:
+        rows = np.arange(self.num_envs)
+        self._reset_rows(rows)
+        self._write_observations(self._measure())
+
+    def push(self, rows, direction_xy, magnitude: float) -> None:
+        """Velocity kick: add magnitude * unit(direction) (m/s) to the base xy velocity of rows."""
+        rows = np.atleast_1d(np.asarray(rows))
+        d = np.asarray(direction_xy, float).reshape(-1, 2)
+        d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        kick = magnitude * d
+        self.physics.state[rows[:, None], self.base_qvel[:2]] += kick
+        self.last_push[rows] = kick
+
+    def set_commands(self, rows, commands) -> None:
+        """Fix commands (vx, vy, yaw rate) for rows; they stay until the next resample."""
+        self.commands[np.atleast_1d(rows)] = commands
+
+    def close(self) -> None:
+        self.physics.close()
+
+    # ---------------------------------------------------------------- internals
+    def _latency_control(self) -> np.ndarray:
+        """(N, 4, 12) targets per physics substep: substep j of an env with latency L applies the
+        target decided floor((j - L) / 4) control steps ago."""
+        j = np.arange(SUBSTEPS)
+        age = -np.floor_divide(j[None, :] - self.dr.latency[:, None], SUBSTEPS)   # 0, 1 or 2
+        return np.take_along_axis(self.targets, age[:, :, None], axis=1)
+
+    def _advance_timers(self) -> None:
+        cfg = self.config
+        self.command_timer -= CONTROL_DT
+        rows = np.flatnonzero(self.command_timer <= 0)
+        if len(rows):
+            self._resample_commands(rows)
+        if cfg.pushes:
+            self.push_timer -= CONTROL_DT
+            rows = np.flatnonzero(self.push_timer <= 0)
+            if len(rows):
+                ang = self.rng.uniform(-np.pi, np.pi, len(rows))
+                mag = self.rng.uniform(0.0, cfg.push_max, len(rows))
+                kick = np.stack([np.cos(ang), np.sin(ang)], 1) * mag[:, None]
+                self.physics.state[rows[:, None], self.base_qvel[:2]] += kick
+                self.last_push[rows] = kick
+                self.push_timer[rows] = cfg.push_interval_s * self.rng.uniform(0.75, 1.25, len(rows))
+        self.last_push *= 0.9   # the critic sees a fading memory of the last kick
+
+    def _resample_commands(self, rows: np.ndarray) -> None:
+        r = self.config.command_range
+        c = np.stack([self.rng.uniform(lo, hi, len(rows)) for lo, hi in r], axis=1)
+        small = np.linalg.norm(c[:, :2], axis=1) < self.config.zero_command_below
+        c[small, :2] = 0.0
+        self.commands[rows] = c
+        self.command_timer[rows] = self.config.command_interval_s
+
+    def _unstable_rows(self, time_before: np.ndarray) -> np.ndarray:
+        """Envs whose physics diverged: non-finite or huge velocities, or reset by MuJoCo itself
+        (its instability check restarts the data at time 0, so the clock went backwards)."""
+        st = self.physics.state
+        bad = ~np.isfinite(st).all(axis=1) | (np.abs(st[:, self.physics.qvel]) > MAX_QVEL).any(axis=1)
+        bad |= st[:, 0] < time_before + CONTROL_DT * 0.5
+        if bad.any():
+            self.unstable_resets += int(bad.sum())
+            # keep garbage out of every array computed from this state: park a valid state first
+            st[bad] = self._stance_states(np.flatnonzero(bad), "quad")
+            self.physics.refresh_sensors(np.flatnonzero(bad))
+        return bad
+
+    def _measure(self) -> dict:
+        """Everything the rewards, observations and terminations need, from state + sensors."""
+        st, sd, L = self.physics.state, self.physics.sensordata, self.layout
+        rot = ob.quat_to_rot(sd[:, L["base_quat"]])
+        base_pos = sd[:, L["base_pos"]]
+        feet_pos = sd[:, L["feet_pos"]].reshape(-1, 4, 3)
+        feet_force = sd[:, L["feet_force"]]
+        com = sd[:, L["com"]]
+        ground_under_com = self.ground(com[:, 0], com[:, 1])
+        cop = balance.center_of_pressure(
+            feet_pos, feet_force, fallback=np.stack([com[:, 0], com[:, 1], ground_under_com], 1))
+        c_world = balance.com_cop_vector(com, cop)
+        length = np.linalg.norm(c_world, axis=1)
+        theta = balance.vhip_angle(c_world)
+        v_local = sd[:, L["base_linvel_local"]]
+        v_world = balance.base_to_world(v_local, rot)
+        w_local = sd[:, L["gyro"]]
+        w_world = balance.base_to_world(w_local, rot)
+        yaw = heading_yaw(rot, self.mode)
+        contacts = sd[:, L["ground_contacts"]] > 0
+        return dict(
+            rot=rot, base_pos=base_pos, feet_pos=feet_pos, feet_force=feet_force, com=com, cop=cop,
+            c_world=c_world, c_base=balance.world_to_base(c_world, rot), length=length, theta=theta,
+            handle=balance.cart_table_handle(c_world), v_local=v_local, v_world=v_world,
+            v_heading=world_to_heading(v_world, yaw), w_local=w_local, w_world=w_world,
+            up_cos=up_alignment(rot, self.mode),
+            up_world=rot @ np.asarray(self.mode.up_axis),
+            base_height=base_pos[:, 2] - self.ground(base_pos[:, 0], base_pos[:, 1]),
+            feet_height=feet_pos[:, :, 2] - self.ground(feet_pos[:, :, 0], feet_pos[:, :, 1]),
+            feet_contact=feet_force > CONTACT_N,
+            trunk_contact=contacts[:, 0] | contacts[:, 1:5].any(axis=1),
+            limb_contacts=contacts[:, 5:13].sum(axis=1),
+            q=st[:, self.qadr], qd=st[:, self.vadr],
+        )
+
+    def _done_flags(self, q: dict):
+        self.grace_steps -= 1
+        armed = self.grace_steps <= 0
+        terminated = q["trunk_contact"] & armed if self.config.terminate_on_contact else np.zeros(self.num_envs, bool)
+        timed_out = self._episode_length >= self.max_episode_length
+        return terminated, timed_out
+
+    def _reward_inputs(self, q: dict) -> RewardInputs:
+        contact = q["feet_contact"]
+        first = contact & ~self.last_contact
+        air = self.air_time.copy()
+        self.air_time += CONTROL_DT
+        self.air_time[contact] = 0.0
+        self.last_contact = contact
+        return RewardInputs(
+            mode=self.mode.name, command=self.commands, vel_heading=q["v_heading"], yaw_rate=q["w_world"][:, 2],
+            vel_up=(q["v_world"] * q["up_world"]).sum(axis=1), ang_vel_tilt=q["w_world"][:, :2],
+            action=self.actions, prev_action=self.prev_actions, q_dev=q["q"] - self.q_default,
+            up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
+            feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
+            lifted=self.mode.lifted, collisions=q["limb_contacts"], theta=q["theta"],
+            pendulum_length=q["length"], handle=q["handle"])
+
+    def _write_observations(self, q: dict) -> None:
+        gravity_b = ob.projected_gravity(q["rot"])
+        ob.build_observation(q["w_local"], gravity_b, self.commands, q["q"], q["qd"], self.actions,
+                             self.q_default, out=self.clean_obs)
+        self.obs[:] = self.clean_obs
+        if self.config.noise:
+            n, u = self.num_envs, self.rng.uniform
+            self.obs[:, 0:3] += u(-1, 1, (n, 3)) * ob.NOISE["ang_vel"] * ob.ANG_VEL_SCALE
+            self.obs[:, 3:6] += u(-1, 1, (n, 3)) * ob.NOISE["gravity"]
+            self.obs[:, 9:21] += u(-1, 1, (n, 12)) * ob.NOISE["dof_pos"]
+            self.obs[:, 21:33] += u(-1, 1, (n, 12)) * ob.NOISE["dof_vel"] * ob.DOF_VEL_SCALE
+        fresh = self._episode_length == 0
+        ob.push_history(self.history, self.obs)
+        if fresh.any():
+            ob.fill_history(self.history, self.obs, fresh)
+        self.estimator_target[:, :3] = q["v_local"]
+        self.estimator_target[:, 3:] = q["c_base"]
+        p = self.privileged
+        p[:, 0:3] = q["v_local"] * 2.0
+        p[:, 3:6] = q["c_base"] * 4.0
+        p[:, 6:10] = np.clip(q["feet_height"], -0.1, 0.5) * 5.0
+        p[:, 10:14] = q["feet_contact"]
+        p[:, 14:16] = self.last_push
+        p[:, 16] = q["theta"]
+        p[:, 17] = q["handle"] * 4.0
+        p[:, 18:] = self.dr.privileged()
+
+    # ---------------------------------------------------------------- resets
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        cfg = self.config
+        self.dr.resample(rows)
+        kind = self.rng.choice(3, size=len(rows), p=cfg.reset_shares)
+        states = np.empty((len(rows), self.physics.nstate))
+        quad, own, fallen = rows[kind == 0], rows[kind == 1], rows[kind == 2]
+        states[kind == 0] = self._stance_states(quad, "quad")
+        own_mode = self.mode.name if self.mode.name != "quad" else None
+        states[kind == 1] = self._stance_states(own, own_mode)
+        states[kind == 2] = self._fallen_states(fallen)
+        self.physics.state[rows] = states
+        self.physics.refresh_sensors(rows)
+        self.grace_steps[rows] = 0
+        self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)
+        self._episode_length[rows] = 0
+        self.actions[rows] = 0.0
+        self.prev_actions[rows] = 0.0
+        self.targets[rows] = self.q_default
+        self.air_time[rows] = 0.0
+        self.last_contact[rows] = False
+        self.last_push[rows] = 0.0
+        self._resample_commands(rows)
+        self.push_timer[rows] = cfg.push_interval_s * self.rng.uniform(0.25, 1.25, len(rows))
+
+    def _spawn_xy_yaw(self, k: int):
+        spread = 2.0 if self.terrain.kind == "uneven" else 0.0
+        xy = self.rng.uniform(-spread, spread, (k, 2))
+        yaw = self.rng.uniform(-np.pi, np.pi, k)
+        return xy, yaw
+
+    def _stance_states(self, rows: np.ndarray, mode_name: str | None) -> np.ndarray:
+        """States in a stance: quadruped (authors' reset: base 0.34 m, joints default x U(0.8, 1.2),
+        base velocities U(-0.5, 0.5)), or a bipedal stance (mode_name hind/front; for quad envs a
+        random one of the two, so the quad policy learns to come down)."""
+        k = len(rows)
+        st = np.tile(self.physics.state[0] * 0.0, (k, 1))
+        if k == 0:
+            return st
+        xy, yaw = self._spawn_xy_yaw(k)
+        if mode_name is None:
+            pick = self.rng.integers(0, 2, k)
+        else:
+            pick = np.zeros(k, int)
+        base_mode = [MODES[mode_name]] * 2 if mode_name else [MODES["hind"], MODES["front"]]
+        pitch = np.array([base_mode[p].stance_pitch for p in pick])
+        pose = np.array([base_mode[p].stance_pose for p in pick])
+        height = np.array([base_mode[p].target_height + 0.03 if mode_name != "quad" else 0.34 for p in pick])
+        pose = pose * self.rng.uniform(0.9, 1.1, (k, 12))
+        st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
+        st[:, self.base_qpos[0]] = xy[:, 0]
+        st[:, self.base_qpos[1]] = xy[:, 1]
+        st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + height
+        st[:, self.base_qpos[3:7]] = _quat_yaw_pitch_roll(yaw, pitch, np.zeros(k))
+        st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
+        return st
+
+    def _fallen_states(self, rows: np.ndarray) -> np.ndarray:
+        """Lying on a side (roll +-90 deg) or on the back (roll 180 deg), random yaw and joints."""
+        k = len(rows)
+        st = np.tile(self.physics.state[0] * 0.0, (k, 1))
+        if k == 0:
+            return st
+        xy, yaw = self._spawn_xy_yaw(k)
+        roll = self.rng.choice([np.pi / 2, -np.pi / 2, np.pi], k) + self.rng.uniform(-0.3, 0.3, k)
+        pitch = self.rng.uniform(-0.3, 0.3, k)
+        pose = self.q_default + self.rng.uniform(-0.5, 0.5, (k, 12))
+        st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
+        st[:, self.base_qpos[0]] = xy[:, 0]
+        st[:, self.base_qpos[1]] = xy[:, 1]
+        st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + 0.30
+        st[:, self.base_qpos[3:7]] = _quat_yaw_pitch_roll(yaw, pitch, roll)
+        return st
+
+
+def _quat_yaw_pitch_roll(yaw, pitch, roll) -> np.ndarray:
+    """(k, 4) wxyz quaternions of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    return np.stack([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
+                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr], axis=1)
