@@ -17,19 +17,23 @@ COMMANDS = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
+    """Only the selected subcommand's module is imported (serve need not load the learner)."""
     parser = argparse.ArgumentParser(prog="tumbler", description="TumblerNet teleop simulator for the Unitree Go1")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, module, add_args, run, help_text in COMMANDS:
         p = sub.add_parser(name, help=help_text)
-        getattr(importlib.import_module(module), add_args)(p)
+        if name == selected:
+            getattr(importlib.import_module(module), add_args)(p)
         p.set_defaults(_run=(module, run))
     return parser
 
 
 def main(argv=None) -> int:
     os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")   # rsl-rl imports GitPython
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    selected = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(selected).parse_args(argv)
     module, run = args._run
     try:
         return int(getattr(importlib.import_module(module), run)(args) or 0)

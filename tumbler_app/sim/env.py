@@ -191,6 +191,11 @@ class TumblerEnv:
         """Fix commands (vx, vy, yaw rate) for rows; they stay until the next resample."""
         self.commands[np.atleast_1d(rows)] = commands
 
+    def measure(self) -> dict:
+        """The current batch of measured quantities (base pose, CoM/CoP, contacts, ...): what the
+        evaluator and tests read."""
+        return self._measure()
+
     def close(self) -> None:
         self.physics.close()
 
@@ -396,7 +401,9 @@ class TumblerEnv:
         st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
         st[:, self.base_qpos[0]] = xy[:, 0]
         st[:, self.base_qpos[1]] = xy[:, 1]
-        st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + 0.30
+        # dropped from 0.5 m: legs in a random pose reach ~0.45 m from the base and must not
+        # start inside the ground (that launches the robot)
+        st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + 0.5
         st[:, self.base_qpos[3:7]] = _quat_yaw_pitch_roll(yaw, pitch, roll)
         return st
 

@@ -1,0 +1,129 @@
+"""`tumbler eval --suite ...`: load checkpoints, run a suite, write JSON (and PNG plots)."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+SUITES = ("survival", "transitions", "recovery", "paper", "push", "estimator", "ablation")
+ABLATION_VARIANTS = ("tumbler", "vanilla", "no-r3", "no-r5")
+
+
+def add_eval_args(p) -> None:
+    p.add_argument("--suite", required=True, choices=SUITES)
+    p.add_argument("--mode", default="hind", choices=("hind", "front", "quad"))
+    p.add_argument("--checkpoint", help="policy file (default: checkpoints/<mode>.pt)")
+    p.add_argument("--checkpoints", default="checkpoints", help="folder with quad/hind/front.pt (transitions)")
+    p.add_argument("--vanilla", help="vanilla-ablation checkpoint to compare against (push suite)")
+    p.add_argument("--ablation-dir", default="checkpoints/ablation",
+                   help="folder of <variant>_s<seed>.pt files, variant in tumbler, vanilla, no-r3, no-r5")
+    p.add_argument("--agents", type=int, default=100)
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--repeats", type=int, default=10)
+    p.add_argument("--terrain", action="append", help="paper/ablation suite terrains (repeatable)")
+    p.add_argument("--directions", type=int, default=8, choices=(8, 16))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", help="write the result here (default: results/<suite>_<mode>.json)")
+    p.add_argument("--out", default="results", help="folder for JSON and PNG plots")
+
+
+def _positive(name, value):
+    if value <= 0:
+        raise ValueError(f"--{name} must be positive, got {value}")
+
+
+def _load(path: str, mode: str | None):
+    from ..learn.checkpoint import CheckpointError, load_policy
+    try:
+        policy = load_policy(path)
+    except CheckpointError as e:
+        raise ValueError(f"{e}\n  (train one with: tumbler train --mode {mode or 'hind'})") from None
+    if mode is not None and policy.mode != mode:
+        raise ValueError(f"{path} is a {policy.mode!r} policy, but --mode is {mode!r}")
+    return policy
+
+
+def run_eval(args) -> int:
+    from . import paper, plots, survival
+    from ..robot import parse_terrain
+    for name in ("agents", "steps", "repeats"):
+        _positive(name, getattr(args, name))
+    terrains = args.terrain or list(paper.PAPER_TERRAINS)
+    for t in terrains:
+        parse_terrain(t)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt = args.checkpoint or str(Path(args.checkpoints) / f"{args.mode}.pt")
+    t0 = time.time()
+    png = None
+    if args.suite == "survival":
+        result = survival.survival(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
+    elif args.suite == "recovery":
+        result = survival.recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
+        result["after_kicks"] = paper.kick_recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
+    elif args.suite == "transitions":
+        pols = {m: _load(str(Path(args.checkpoints) / f"{m}.pt"), m) for m in ("quad", "hind", "front")
+                if (Path(args.checkpoints) / f"{m}.pt").exists()}
+        result = survival.transitions(pols, args.agents, args.seed)
+        result["missing"] = sorted({"quad", "hind", "front"} - set(pols))
+    elif args.suite == "paper":
+        result = paper.paper_suite(_load(ckpt, args.mode), args.mode, ckpt, args.agents, args.steps, args.repeats,
+                                   terrains, args.seed)
+        png = plots.plot_paper(result, out / f"paper_{args.mode}.png")
+    elif args.suite == "push":
+        runs = [dict(paper.push_suite(_load(ckpt, args.mode), args.mode, args.directions, seed=args.seed),
+                     label="TumblerNet")]
+        if args.vanilla:
+            runs.append(dict(paper.push_suite(_load(args.vanilla, args.mode), args.mode, args.directions,
+                                              seed=args.seed), label="vanilla PPO"))
+        result = {"suite": "push", "mode": args.mode, "runs": runs}
+        png = plots.plot_push(runs, out / f"push_{args.mode}.png")
+    elif args.suite == "estimator":
+        result = paper.estimator_suite(_load(ckpt, args.mode), args.mode, min(args.agents, 64), seed=args.seed)
+        png = plots.plot_estimator(result, out / f"estimator_{args.mode}.png")
+    else:
+        result = ablation(args, terrains if args.terrain else ["uneven4", "uneven8"])
+        png = plots.plot_ablation(result, out / f"ablation_{args.mode}.png")
+    result["wall_s"] = round(time.time() - t0, 1)
+    dest = Path(args.json) if args.json else out / f"{args.suite}_{args.mode}.json"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(_summary(result)))
+    print(f"wrote {dest}" + (f" and {png}" if png else ""))
+    return 0
+
+
+def ablation(args, terrains) -> dict:
+    """Success on uneven terrain for each variant and seed found in --ablation-dir."""
+    from . import paper
+    folder = Path(args.ablation_dir)
+    variants = {}
+    for v in ABLATION_VARIANTS:
+        files = sorted(folder.glob(f"{v}_s*.pt"))
+        if not files:
+            continue
+        per_terrain = {}
+        for t in terrains:
+            rates = []
+            for f in files:
+                r = paper.paper_terrain_run(_load(str(f), args.mode), args.mode, t, args.agents, args.steps, args.seed)
+                rates.append(list(r["success"].values())[-1])
+            per_terrain[t] = {"mean": float(sum(rates) / len(rates)),
+                              "std": float((sum((x - sum(rates) / len(rates)) ** 2 for x in rates) / len(rates)) ** 0.5),
+                              "seeds": len(rates)}
+        variants[v] = per_terrain
+    if not variants:
+        raise ValueError(f"no ablation checkpoints in {folder} (expected <variant>_s<seed>.pt, "
+                         f"variant in {', '.join(ABLATION_VARIANTS)}; train with tumbler train --ablation ...)")
+    return {"suite": "ablation", "mode": args.mode, "agents": args.agents, "steps": args.steps, "variants": variants}
+
+
+def _summary(result: dict) -> dict:
+    """The result without long traces, for the terminal."""
+    def strip(x):
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if not k.startswith("trace") and k != "vx_trace"}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+    return strip(result)

@@ -1,0 +1,99 @@
+"""Closed-loop batched rollouts for evaluation: a TumblerEnv stepped by a policy, all agents at
+once, with the evaluation (not the training schedule) deciding commands, kicks and policy swaps.
+
+The episode never resets itself here (no contact termination, no timeout): the suites decide
+what counts as failure and read the measured state every step."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..sim.env import CONTROL_DT, EnvConfig, TumblerEnv
+from ..sim.modes import get_mode, up_alignment
+
+STAND_COS = 0.8      # up axis within ~37 deg of vertical counts as standing in that mode
+
+
+def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, randomize: bool = True,
+             start: str = "quad", seconds: float = 20.0, threads: int = 2) -> TumblerEnv:
+    """start: 'quad' (quadruped stance), 'stance' (the mode's own stance) or 'fallen'."""
+    shares = {"quad": (1.0, 0.0, 0.0), "stance": (0.0, 1.0, 0.0), "fallen": (0.0, 0.0, 1.0)}[start]
+    cfg = EnvConfig(mode=mode, num_envs=agents, terrain=terrain, seed=seed, threads=threads, randomize=randomize,
+                    noise=True, pushes=False, command_interval_s=1e9, episode_s=seconds + 60.0,
+                    reset_shares=shares, terminate_on_contact=False, fallen_grace_s=0.0)
+    return TumblerEnv(cfg)
+
+
+@dataclass
+class PostureTracker:
+    """Per-agent bookkeeping of the paper's failure rule and of standing in a mode."""
+    mode: str
+    n: int
+    failed: np.ndarray = field(init=False)        # trunk, hip, thigh or calf touched the ground
+    failed_step: np.ndarray = field(init=False)
+    stand_step: np.ndarray = field(init=False)    # first step standing in the mode (-1: never)
+    lifted_up_steps: np.ndarray = field(init=False)
+    steps_since_stand: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        self.failed = np.zeros(self.n, bool)
+        self.failed_step = np.full(self.n, -1)
+        self.stand_step = np.full(self.n, -1)
+        self.lifted_up_steps = np.zeros(self.n)
+        self.steps_since_stand = np.zeros(self.n)
+
+    def standing(self, q: dict) -> np.ndarray:
+        m = get_mode(self.mode)
+        cos = up_alignment(q["rot"], m)
+        ok = (cos > STAND_COS) & (q["base_height"] > 0.75 * m.target_height)
+        ok &= (q["feet_contact"] & m.stance_feet).any(axis=1)      # on its feet, not in the air
+        if m.lifted.any():
+            ok &= ~(q["feet_contact"] & m.lifted).any(axis=1)
+        return ok
+
+    def update(self, q: dict, step: int, count_failures: bool = True) -> None:
+        touching = q["trunk_contact"] | (q["limb_contacts"] > 0)
+        if count_failures:
+            new = touching & ~self.failed
+            self.failed_step[new] = step
+            self.failed |= touching
+        st = self.standing(q)
+        first = st & (self.stand_step < 0)
+        self.stand_step[first] = step
+        after = self.stand_step >= 0
+        m = get_mode(self.mode)
+        lifted_up = ~(q["feet_contact"] & m.lifted).any(axis=1)
+        self.steps_since_stand += after
+        self.lifted_up_steps += after & lifted_up
+
+    def lifted_air_fraction(self) -> np.ndarray:
+        return self.lifted_up_steps / np.maximum(self.steps_since_stand, 1)
+
+
+class Runner:
+    """Steps an eval env with a policy callable (obs, history) -> (actions, estimate)."""
+
+    def __init__(self, env: TumblerEnv, policy):
+        self.env, self.policy = env, policy
+        self.obs = env.get_observations()
+        self.step_count = 0
+        self.estimate = np.zeros((env.num_envs, 6))
+
+    def step(self) -> dict:
+        actions, est = self.policy(self.obs["policy"].numpy(), self.obs["history"].numpy())
+        self.estimate = np.asarray(est)
+        self.obs, _, _, _ = self.env.step(torch.as_tensor(np.asarray(actions), dtype=torch.float32))
+        self.step_count += 1
+        return self.env.measure()
+
+    @property
+    def time_s(self) -> float:
+        return self.step_count * CONTROL_DT
+
+
+def random_kick(env: TumblerEnv, rng: np.random.Generator, magnitude: float, rows=None) -> None:
+    rows = np.arange(env.num_envs) if rows is None else rows
+    ang = rng.uniform(-np.pi, np.pi, len(rows))
+    env.push(rows, np.stack([np.cos(ang), np.sin(ang)], 1), magnitude)

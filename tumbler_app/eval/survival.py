@@ -1,0 +1,115 @@
+"""Issue 3's bars: survival, transitions and recovery of the shipped policies.
+
+survival: 100 agents, flat ground, 20 s (1000 steps), commands resampled every 5 s uniformly in
+vx, vy, yaw rate in [-0.5, 0.5], 0.5 m/s kicks from random directions every 4 s, domain
+randomisation on.  Bipedal agents start in the quadruped stance and must stand up within 3 s,
+never touch the ground with trunk, hip, thigh or calf, keep the lifted feet up >= 90% of the time
+after standing, and be standing at the end.  Plus velocity tracking: a forward command (0.5 m/s
+on two legs; vx uniform in [-1, 1] on four) held for 10 s after a 3 s stand-up.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..sim.env import CONTROL_DT
+from .rollout import PostureTracker, Runner, eval_env, random_kick
+
+BARS = {"hind": 0.95, "front": 0.90, "quad": 0.99}
+
+
+def survival(policy, mode: str, agents: int = 100, seed: int = 0, seconds: float = 20.0) -> dict:
+    env = eval_env(mode, agents, seed=seed, seconds=seconds)
+    rng = np.random.default_rng(seed)
+    run = Runner(env, policy)
+    track = PostureTracker(mode, agents)
+    steps = int(round(seconds / CONTROL_DT))
+    for t in range(steps):
+        if t % int(5.0 / CONTROL_DT) == 0:
+            env.set_commands(np.arange(agents), rng.uniform(-0.5, 0.5, (agents, 3)))
+        if t > 0 and t % int(4.0 / CONTROL_DT) == 0:
+            random_kick(env, rng, 0.5)
+        q = run.step()
+        track.update(q, t)
+    end_standing = track.standing(q)
+    stood_in_time = (track.stand_step >= 0) & (track.stand_step * CONTROL_DT <= 3.0)
+    ok = ~track.failed & end_standing & stood_in_time
+    if mode != "quad":
+        ok &= track.lifted_air_fraction() >= 0.9
+    env.close()
+    stood = track.stand_step >= 0
+    tracking = velocity_tracking(policy, mode, agents, seed + 1)
+    return {"suite": "survival", "mode": mode, "agents": agents, "upright_rate": float(ok.mean()),
+            "stand_up_time_s": float((track.stand_step[stood] * CONTROL_DT).mean()) if stood.any() else None,
+            "vx_error": tracking["vx_error"], "vx_rmse": tracking["vx_rmse"],
+            "failed_rate": float(track.failed.mean()), "bar": BARS[mode],
+            "passed": bool(ok.mean() >= BARS[mode] and tracking["vx_error"] <= 0.15)}
+
+
+def velocity_tracking(policy, mode: str, agents: int = 100, seed: int = 1, settle_s: float = 3.0,
+                      hold_s: float = 10.0) -> dict:
+    """Mean |vx - command| and RMSE in the heading frame while a forward command is held
+    (agents that fell are excluded from the mean, counted in `tracked_agents`)."""
+    env = eval_env(mode, agents, seed=seed, seconds=settle_s + hold_s)
+    rng = np.random.default_rng(seed)
+    vx_cmd = np.full(agents, 0.5) if mode != "quad" else rng.uniform(-1.0, 1.0, agents)
+    cmd = np.zeros((agents, 3))
+    cmd[:, 0] = vx_cmd
+    run = Runner(env, policy)
+    track = PostureTracker(mode, agents)
+    errs = []
+    for t in range(int((settle_s + hold_s) / CONTROL_DT)):
+        env.set_commands(np.arange(agents), cmd if t * CONTROL_DT >= 1.0 or mode == "quad" else cmd * 0)
+        q = run.step()
+        track.update(q, t)
+        if t * CONTROL_DT >= settle_s:
+            errs.append(q["v_heading"][:, 0] - vx_cmd)
+    env.close()
+    e = np.array(errs)                      # (T, agents)
+    keep = ~track.failed
+    if not keep.any():
+        return {"vx_error": float("inf"), "vx_rmse": float("inf"), "tracked_agents": 0}
+    # the command is tracked on average: mean over time of the velocity, then the error
+    return {"vx_error": float(np.abs(e[:, keep].mean(axis=0)).mean()),
+            "vx_rmse": float(np.sqrt((e[:, keep] ** 2).mean())), "tracked_agents": int(keep.sum())}
+
+
+def transitions(policies: dict, agents: int = 100, seed: int = 0, before_s: float = 5.0, after_s: float = 6.0) -> dict:
+    """Switch a walking agent's policy mid-episode; success = standing in the new mode at the end
+    with no trunk/thigh/calf contact after the switch."""
+    pairs = [("quad", "hind"), ("hind", "quad"), ("quad", "front"), ("front", "quad")]
+    rates = {}
+    for a, b in pairs:
+        if a not in policies or b not in policies:
+            rates[f"{a}->{b}"] = None
+            continue
+        env = eval_env(a, agents, seed=seed)
+        rng = np.random.default_rng(seed)
+        run = Runner(env, policies[a])
+        cmd = np.zeros((agents, 3))
+        cmd[:, 0] = rng.uniform(0.0, 0.4, agents)
+        env.set_commands(np.arange(agents), cmd)
+        for t in range(int(before_s / CONTROL_DT)):
+            run.step()
+        run.policy = policies[b]
+        track = PostureTracker(b, agents)
+        for t in range(int(after_s / CONTROL_DT)):
+            q = run.step()
+            track.update(q, t)
+        ok = ~track.failed & track.standing(q)
+        rates[f"{a}->{b}"] = float(ok.mean())
+        env.close()
+    return {"suite": "transitions", "agents": agents, "rates": rates}
+
+
+def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit_s: float = 6.0) -> dict:
+    """From fallen poses (side or back), the rate standing in the mode again within limit_s."""
+    env = eval_env(mode, agents, seed=seed, start="fallen")
+    run = Runner(env, policy)
+    track = PostureTracker(mode, agents)
+    for t in range(int(limit_s / CONTROL_DT)):
+        q = run.step()
+        track.update(q, t, count_failures=False)
+    env.close()
+    ok = track.stand_step >= 0
+    return {"suite": "recovery", "mode": mode, "agents": agents, "recovered_rate": float(ok.mean()),
+            "mean_time_s": float((track.stand_step[ok] * CONTROL_DT).mean()) if ok.any() else None}
