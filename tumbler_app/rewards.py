@@ -47,13 +47,16 @@ def _moving(s: RewardInputs) -> np.ndarray:
 
 
 # r1: command tracking -------------------------------------------------------------------
+# Tracking pays only as far as the robot stands in its mode (gated by the orientation term):
+# otherwise walking on four legs collects the tracking reward in a bipedal mode and the policy
+# never rears up (we measured this: 1.7% upright after 130 iterations without the gate).
 def tracking_lin_vel(s):
     err = ((s.command[:, :2] - s.vel_heading[:, :2]) ** 2).sum(axis=1)
-    return np.exp(-err / TRACKING_SIGMA)
+    return np.exp(-err / TRACKING_SIGMA) * orientation(s)
 
 
 def tracking_ang_vel(s):
-    return np.exp(-((s.command[:, 2] - s.yaw_rate) ** 2) / TRACKING_SIGMA)
+    return np.exp(-((s.command[:, 2] - s.yaw_rate) ** 2) / TRACKING_SIGMA) * orientation(s)
 
 
 # r2: collision avoidance ------------------------------------------------------------------
@@ -147,8 +150,11 @@ GROUPS = {
 
 # Authors' rear-leg scales (facts.md §2) with these departures:
 #  - tracking_lin_vel 1.5 (1.0): bipedal walking must outweigh the risk of stepping (facts.md §5).
-#  - orientation 1.0 (0.8) on the one-sided form; the authors' extra g_z^2 -0.03 term is folded in.
-#  - lifted_foot_force -0.03 per N on the summed lifted-foot forces (authors: -0.03 each + -0.03 sum).
+#  - orientation 2.0 (0.8) on the one-sided form; the authors' extra g_z^2 -0.03 term is folded in.
+#    With 0.8 and the foot-force penalty below at the authors' weight, standing on four legs
+#    clipped the reward to 0 and the robot never reared up in our budget.
+#  - lifted_foot_force -0.01 per N on the summed lifted-foot forces (authors: -0.03 each + -0.03
+#    sum, i.e. ~3 units for a Go1 resting on its front feet, more than everything it can earn).
 #  - single_support 0.3: new, from our measurements (facts.md §5).
 #  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
 #    stronger pull helps the robot rear up in fewer samples.
@@ -156,7 +162,7 @@ _BIPED = {
     "tracking_lin_vel": 1.5, "tracking_ang_vel": 0.6,
     "collision": -1.0,
     "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
-    "orientation": 1.0, "lifted_foot_force": -0.03, "feet_air_time": 1.0, "base_height": -2.0,
+    "orientation": 2.0, "lifted_foot_force": -0.01, "feet_air_time": 1.0, "base_height": -2.0,
     "single_support": 0.3,
     "vhip_angle": -0.1, "vhip_acceleration": -1e-4, "cart_table_handle": -0.1,
 }
