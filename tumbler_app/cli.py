@@ -14,6 +14,7 @@ COMMANDS = (
     ("eval", "tumbler_app.eval.cli", "add_eval_args", "run_eval", "evaluate checkpoints (paper experiments)"),
     ("bench", "tumbler_app.sim.bench", "add_bench_args", "run_bench", "simulation speed: env vs raw mj_step"),
     ("export", "tumbler_app.learn.export", "add_export_args", "run_export", "export a checkpoint to TorchScript/ONNX"),
+    ("ship", "tumbler_app.learn.ship", "add_ship_args", "run_ship", "copy a training checkpoint to checkpoints/ with a model card"),
 )
 
 
@@ -40,7 +41,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, PermissionError, OSError) as e:
+    except Exception as e:  # noqa: BLE001 - every failure ends as one clear line and exit 2
+        if type(e).__name__ not in ("ValueError", "CheckpointError", "FileNotFoundError", "PermissionError",
+                                    "OSError", "IsADirectoryError", "NotADirectoryError", "JSONDecodeError"):
+            raise
         print(f"tumbler {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -25,6 +25,8 @@ def add_eval_args(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", help="write the result here (default: results/<suite>_<mode>.json)")
     p.add_argument("--out", default="results", help="folder for JSON and PNG plots")
+    p.add_argument("--update-card", action="store_true",
+                   help="also write the result into the model card beside --checkpoint")
 
 
 def _positive(name, value):
@@ -88,6 +90,9 @@ def run_eval(args) -> int:
     dest = Path(args.json) if args.json else out / f"{args.suite}_{args.mode}.json"
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(result, indent=1) + "\n")
+    if args.update_card:
+        from ..learn.ship import update_card_with_eval
+        print(f"updated {update_card_with_eval(Path(ckpt), _summary(result))}")
     print(json.dumps(_summary(result)))
     print(f"wrote {dest}" + (f" and {png}" if png else ""))
     return 0
