@@ -20,7 +20,7 @@ def inputs(**kw):
 
 def test_tracking_is_one_at_zero_error_and_gaussian_otherwise():
     s = inputs(command=np.array([[0.5, 0, 0], [0.5, 0, 0]]), vel_heading=np.array([[0.5, 0, 0], [0.0, 0, 0]]))
-    np.testing.assert_allclose(R.tracking_lin_vel(s), [1.0, np.exp(-0.25 / 0.25)])
+    np.testing.assert_allclose(R.tracking_lin_vel(s), [1.0, np.exp(-0.25 / R.TRACKING_SIGMA["hind"])])
 
 
 def test_lifted_foot_force_counts_only_lifted_feet():

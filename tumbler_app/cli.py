@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 # (subcommand, module, add-args function, run function, help)
@@ -30,8 +31,16 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("GIT_PYTHON_REFRESH", "quiet")   # rsl-rl imports GitPython
+    # SIGTERM (and SIGINT, which a shell's background job ignores) stop a command the same way
+    # as Ctrl-C, so `tumbler train` saves a checkpoint on the way out.
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    signal.signal(signal.SIGINT, _raise_interrupt)
     argv = sys.argv[1:] if argv is None else list(argv)
     selected = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(selected).parse_args(argv)

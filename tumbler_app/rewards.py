@@ -13,7 +13,9 @@ import numpy as np
 
 from .balance import GRAVITY
 
-TRACKING_SIGMA = 0.25
+# Tracking widths: the authors' 0.25 on four legs; 0.1 on two, where a sharper peak made our
+# standing policy start stepping (facts.md section 5, measured on this machine).
+TRACKING_SIGMA = {"quad": 0.25, "hind": 0.1, "front": 0.1}
 AIR_TIME_TARGET = {"quad": 0.25, "hind": 0.3, "front": 0.3}
 
 
@@ -52,11 +54,11 @@ def _moving(s: RewardInputs) -> np.ndarray:
 # never rears up (we measured this: 1.7% upright after 130 iterations without the gate).
 def tracking_lin_vel(s):
     err = ((s.command[:, :2] - s.vel_heading[:, :2]) ** 2).sum(axis=1)
-    return np.exp(-err / TRACKING_SIGMA) * orientation(s)
+    return np.exp(-err / TRACKING_SIGMA[s.mode]) * orientation(s)
 
 
 def tracking_ang_vel(s):
-    return np.exp(-((s.command[:, 2] - s.yaw_rate) ** 2) / TRACKING_SIGMA) * orientation(s)
+    return np.exp(-((s.command[:, 2] - s.yaw_rate) ** 2) / 0.25) * orientation(s)
 
 
 # r2: collision avoidance ------------------------------------------------------------------
@@ -149,7 +151,9 @@ GROUPS = {
 }
 
 # Authors' rear-leg scales (facts.md §2) with these departures:
-#  - tracking_lin_vel 1.5 (1.0): bipedal walking must outweigh the risk of stepping (facts.md §5).
+#  - tracking_lin_vel 2.0 (1.0) at sigma 0.1: bipedal walking must outweigh the risk of stepping
+#    (facts.md §5); switched from 1.5 at sigma 0.25 at iteration 370 of the hind run, which stood
+#    but ignored the command (mean tracking term 0.21).
 #  - orientation 2.0 (0.8) on the one-sided form; the authors' extra g_z^2 -0.03 term is folded in.
 #    With 0.8 and the foot-force penalty below at the authors' weight, standing on four legs
 #    clipped the reward to 0 and the robot never reared up in our budget.
@@ -159,7 +163,7 @@ GROUPS = {
 #  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
 #    stronger pull helps the robot rear up in fewer samples.
 _BIPED = {
-    "tracking_lin_vel": 1.5, "tracking_ang_vel": 0.6,
+    "tracking_lin_vel": 2.0, "tracking_ang_vel": 0.6,
     "collision": -1.0,
     "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
     "orientation": 2.0, "lifted_foot_force": -0.01, "feet_air_time": 1.0, "base_height": -2.0,

@@ -33,6 +33,13 @@ MAX_QVEL = 100.0          # beyond this (rad/s or m/s) the physics has gone unst
 # handle (2), DR parameters
 PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM
 CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
+# Command ranges (vx, vy m/s; yaw rate rad/s).  The authors use [-1, 1] for all three; on two
+# legs we train the range the evaluation asks for plus a margin (the paper's 0.8 m/s forward).
+COMMAND_RANGES = {
+    "quad": ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)),
+    "hind": ((-0.8, 0.8), (-0.5, 0.5), (-0.8, 0.8)),
+    "front": ((-0.8, 0.8), (-0.5, 0.5), (-0.8, 0.8)),
+}
 
 
 @dataclass
@@ -50,10 +57,11 @@ class EnvConfig:
     push_max: float = 1.0                  # m/s velocity kick, random horizontal direction
     episode_s: float = 20.0
     command_interval_s: float = 10.0
-    command_range: tuple = ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0))   # vx, vy, yaw rate (authors)
+    command_range: tuple | None = None     # vx, vy, yaw rate ranges; None: the mode's (COMMAND_RANGES)
     zero_command_below: float = 0.2        # linear commands with norm < 0.2 are zeroed (authors)
     reset_shares: tuple = (0.8, 0.1, 0.1)  # quadruped stance, this mode's stance, fallen pose
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
+    terminate_on_limb_contact: bool = True  # ... and so does thigh / calf contact (see below)
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
     latency_substeps: tuple = (0, 3)
 
@@ -225,8 +233,12 @@ class TumblerEnv:
                 self.push_timer[rows] = cfg.push_interval_s * self.rng.uniform(0.75, 1.25, len(rows))
         self.last_push *= 0.9   # the critic sees a fading memory of the last kick
 
+    @property
+    def command_range(self) -> tuple:
+        return self.config.command_range or COMMAND_RANGES[self.mode.name]
+
     def _resample_commands(self, rows: np.ndarray) -> None:
-        r = self.config.command_range
+        r = self.command_range
         c = np.stack([self.rng.uniform(lo, hi, len(rows)) for lo, hi in r], axis=1)
         small = np.linalg.norm(c[:, :2], axis=1) < self.config.zero_command_below
         c[small, :2] = 0.0
@@ -282,9 +294,18 @@ class TumblerEnv:
         )
 
     def _done_flags(self, q: dict):
+        """Trunk or hip on the ground ends an episode (authors).  Thigh or calf contact does too
+        (departure): the authors only penalise it, and our hind policy learned to kneel on its
+        rear shins (RL_calf touching in 43% of steps at iteration 368), which the paper's
+        evaluation counts as a failure."""
         self.grace_steps -= 1
         armed = self.grace_steps <= 0
-        terminated = q["trunk_contact"] & armed if self.config.terminate_on_contact else np.zeros(self.num_envs, bool)
+        touching = np.zeros(self.num_envs, bool)
+        if self.config.terminate_on_contact:
+            touching |= q["trunk_contact"]
+        if self.config.terminate_on_limb_contact:
+            touching |= q["limb_contacts"] > 0
+        terminated = touching & armed
         timed_out = self._episode_length >= self.max_episode_length
         return terminated, timed_out
 
