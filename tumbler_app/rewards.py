@@ -113,6 +113,12 @@ def base_height(s):
     return (s.base_height - s.target_height) ** 2
 
 
+def standing_tall(s):
+    """exp(-((h - h*) / 0.1)^2): a positive pull to the target height.  The authors' squared
+    penalty is ~0.04 for a Go1 kneeling on its shins at 0.41 m, too little to make it stand."""
+    return np.exp(-(((s.base_height - s.target_height) / 0.1) ** 2))
+
+
 def single_support(s):
     """Bipedal stepping bonus (facts.md §5: walking on two legs has to pay): exactly one stance
     foot on the ground while a speed is commanded and the robot is upright."""
@@ -139,14 +145,14 @@ def cart_table_handle(s):
 
 TERMS = {f.__name__: f for f in (
     tracking_lin_vel, tracking_ang_vel, collision, lin_vel_up, ang_vel_tilt, action_rate, joint_deviation,
-    orientation, lifted_foot_force, feet_air_time, base_height, single_support,
+    orientation, lifted_foot_force, feet_air_time, base_height, standing_tall, single_support,
     vhip_angle, vhip_acceleration, cart_table_handle)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
     "r2": ("collision",),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
-    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "single_support"),
+    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "standing_tall", "single_support"),
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
 
@@ -160,6 +166,7 @@ GROUPS = {
 #  - lifted_foot_force -0.01 per N on the summed lifted-foot forces (authors: -0.03 each + -0.03
 #    sum, i.e. ~3 units for a Go1 resting on its front feet, more than everything it can earn).
 #  - single_support 0.3: new, from our measurements (facts.md §5).
+#  - standing_tall 1.0: new (see the function), added at iteration ~420 of the hind run.
 #  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
 #    stronger pull helps the robot rear up in fewer samples.
 _BIPED = {
@@ -167,11 +174,11 @@ _BIPED = {
     "collision": -1.0,
     "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
     "orientation": 2.0, "lifted_foot_force": -0.01, "feet_air_time": 1.0, "base_height": -2.0,
-    "single_support": 0.3,
+    "single_support": 0.3, "standing_tall": 1.0,
     "vhip_angle": -0.1, "vhip_acceleration": -1e-4, "cart_table_handle": -0.1,
 }
 # Quadrupedal: the same rewards without the lifting terms (paper, "Transition between ...").
-_QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "single_support")},
+_QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "single_support", "standing_tall")},
          "tracking_lin_vel": 1.0, "tracking_ang_vel": 0.5, "base_height": -2.0, "lin_vel_up": -2.0}
 
 SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
