@@ -165,13 +165,14 @@ GROUPS = {
 #    clipped the reward to 0 and the robot never reared up in our budget.
 #  - lifted_foot_force -0.01 per N on the summed lifted-foot forces (authors: -0.03 each + -0.03
 #    sum, i.e. ~3 units for a Go1 resting on its front feet, more than everything it can earn).
+#  - collision -2.0 (-1.0): kneeling on the shins must cost more than it steadies.
 #  - single_support 0.3: new, from our measurements (facts.md §5).
 #  - standing_tall 1.0: new (see the function), added at iteration ~420 of the hind run.
 #  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
 #    stronger pull helps the robot rear up in fewer samples.
 _BIPED = {
     "tracking_lin_vel": 2.0, "tracking_ang_vel": 0.6,
-    "collision": -1.0,
+    "collision": -2.0,
     "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
     "orientation": 2.0, "lifted_foot_force": -0.01, "feet_air_time": 1.0, "base_height": -2.0,
     "single_support": 0.3, "standing_tall": 1.0,

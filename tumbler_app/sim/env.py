@@ -33,6 +33,10 @@ MAX_QVEL = 100.0          # beyond this (rad/s or m/s) the physics has gone unst
 # handle (2), DR parameters
 PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM
 CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
+# Where episodes start (quadruped stance, the mode's own stance, fallen).  On two legs a third
+# of the starts are already standing, so balancing tall is practised from the first iteration
+# instead of only after rearing up (our first runs found kneeling on the shins first).
+RESET_SHARES = {"quad": (0.8, 0.1, 0.1), "hind": (0.6, 0.3, 0.1), "front": (0.6, 0.3, 0.1)}
 # Command ranges (vx, vy m/s; yaw rate rad/s).  The authors use [-1, 1] for all three; on two
 # legs we train the range the evaluation asks for plus a margin (the paper's 0.8 m/s forward).
 COMMAND_RANGES = {
@@ -59,9 +63,10 @@ class EnvConfig:
     command_interval_s: float = 10.0
     command_range: tuple | None = None     # vx, vy, yaw rate ranges; None: the mode's (COMMAND_RANGES)
     zero_command_below: float = 0.2        # linear commands with norm < 0.2 are zeroed (authors)
-    reset_shares: tuple = (0.8, 0.1, 0.1)  # quadruped stance, this mode's stance, fallen pose
+    reset_shares: tuple | None = None      # quadruped stance, this mode's stance, fallen pose;
+                                           # None: RESET_SHARES of the mode
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
-    terminate_on_limb_contact: bool = True  # ... and so does thigh / calf contact (see below)
+    terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
     latency_substeps: tuple = (0, 3)
 
@@ -72,7 +77,7 @@ class EnvConfig:
             raise ValueError(f"num_envs must be a positive integer, got {self.num_envs!r}")
         if self.threads <= 0:
             raise ValueError(f"threads must be positive, got {self.threads!r}")
-        if abs(sum(self.reset_shares) - 1.0) > 1e-6 or min(self.reset_shares) < 0:
+        if self.reset_shares is not None and (abs(sum(self.reset_shares) - 1.0) > 1e-6 or min(self.reset_shares) < 0):
             raise ValueError(f"reset_shares must be non-negative and sum to 1, got {self.reset_shares}")
         if not 0 <= self.latency_substeps[0] <= self.latency_substeps[1] <= 2 * SUBSTEPS:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
@@ -294,10 +299,12 @@ class TumblerEnv:
         )
 
     def _done_flags(self, q: dict):
-        """Trunk or hip on the ground ends an episode (authors).  Thigh or calf contact does too
-        (departure): the authors only penalise it, and our hind policy learned to kneel on its
-        rear shins (RL_calf touching in 43% of steps at iteration 368), which the paper's
-        evaluation counts as a failure."""
+        """Trunk or hip on the ground ends an episode (authors); so does thigh or calf contact
+        (departure; the authors only penalise it, and the paper's evaluation counts it as a
+        failure).  Measured: with the penalty alone our hind policy learned to kneel on its rear
+        shins (RL_calf touching in 43% of steps at iteration 368, and still after 100 more
+        iterations with a doubled penalty); switching termination on under that kneeling policy
+        collapsed it (3% standing), so a hind run trains with it from the start."""
         self.grace_steps -= 1
         armed = self.grace_steps <= 0
         touching = np.zeros(self.num_envs, bool)
@@ -356,7 +363,7 @@ class TumblerEnv:
     def _reset_rows(self, rows: np.ndarray) -> None:
         cfg = self.config
         self.dr.resample(rows)
-        kind = self.rng.choice(3, size=len(rows), p=cfg.reset_shares)
+        kind = self.rng.choice(3, size=len(rows), p=cfg.reset_shares or RESET_SHARES[self.mode.name])
         states = np.empty((len(rows), self.physics.nstate))
         quad, own, fallen = rows[kind == 0], rows[kind == 1], rows[kind == 2]
         states[kind == 0] = self._stance_states(quad, "quad")
