@@ -165,3 +165,19 @@ def test_latency_delays_the_applied_target():
     np.testing.assert_allclose(c[0], [1, 1, 1, 1])
     np.testing.assert_allclose(c[1], [2, 2, 1, 1])
     np.testing.assert_allclose(c[2], [3, 3, 2, 2])
+
+
+def test_kneeling_on_the_shins_terminates():
+    """Thighs straight down, calves folded forward: the knees touch and the episode ends."""
+    env = make(mode="quad", reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False)
+    pose = np.array(env.q_default)
+    pose[[1, 4, 7, 10]] = 0.0
+    pose[[2, 5, 8, 11]] = -2.0
+    env.physics.state[:, env.qadr] = pose
+    env.physics.state[:, env.base_qpos[2]] = 0.25
+    target = (pose - env.q_default) / 0.25          # hold the kneeling pose
+    ended = torch.zeros(16, dtype=torch.bool)
+    for _ in range(25):
+        _, _, d, ex = env.step(torch.as_tensor(np.tile(target, (16, 1))))
+        ended |= d & ~ex["time_outs"]
+    assert ended.all()

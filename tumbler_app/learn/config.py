@@ -1,0 +1,74 @@
+"""The training configuration: one plain dict in rsl-rl 5.5's layout.
+
+PPO figures are the authors' (facts.md section 2): clip 0.2, value coef 1 (clipped), entropy 0.01,
+5 epochs x 4 minibatches, lr 1e-3 with adaptive KL 0.01, gamma 0.99, lambda 0.95, 24 steps/env.
+Classes are named as "module:Class" strings so the dict stays JSON-serialisable (run cards).
+"""
+from __future__ import annotations
+
+from tumbler_app.learn.networks import ACTOR_HIDDEN, CRITIC_HIDDEN, ESTIMATOR_HIDDEN
+
+MODES = ("hind", "front", "quad")
+ABLATIONS = ("none", "vanilla", "no-r3", "no-r5")
+LEARNER_ABLATIONS = ("vanilla",)     # handled by the learner; the others are reward sets in the env
+
+
+def env_ablation(ablation: str) -> str:
+    """What the environment should be told: it knows reward ablations only."""
+    return "none" if ablation in LEARNER_ABLATIONS else ablation
+
+
+PRECISIONS = ("fp32", "bf16")
+
+
+def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: int = 24,
+                 precision: str = "fp32") -> dict:
+    use_estimator = ablation != "vanilla"
+    actor_groups = ["policy", "history"] if use_estimator else ["policy"]
+    return {
+        "num_steps_per_env": num_steps_per_env,
+        # OnPolicyRunner offers a checkpoint every iteration; TumblerRunner keeps it to wall time.
+        "save_interval": 1,
+        "init_at_random_ep_len": True,       # spread resets over the episode, as legged_gym does
+        "check_for_nan": True,
+        "logger": "tensorboard",
+        "obs_groups": {
+            "actor": actor_groups,
+            "critic": ["critic"],
+            # Only the estimator loss reads this group; the actor's forward never does.
+            "estimator_target": ["estimator_target"],
+        },
+        "actor": {
+            "class_name": "tumbler_app.learn.actor_model:TumblerActorModel",
+            "hidden_dims": list(ACTOR_HIDDEN),
+            "activation": "elu",
+            "estimator_hidden_dims": list(ESTIMATOR_HIDDEN),
+            "estimator_activation": "relu",
+            "use_estimator": use_estimator,
+            "distribution_cfg": {"class_name": "rsl_rl.modules:GaussianDistribution", "init_std": 1.0,
+                                 "std_type": "scalar"},
+        },
+        "critic": {
+            "class_name": "rsl_rl.models:MLPModel",
+            "hidden_dims": list(CRITIC_HIDDEN),
+            "activation": "elu",
+        },
+        "algorithm": {
+            "class_name": "tumbler_app.learn.ppo:TumblerPPO",
+            "beta": beta,
+            "clip_param": 0.2,
+            "value_loss_coef": 1.0,
+            "use_clipped_value_loss": True,
+            "entropy_coef": 0.01,
+            "num_learning_epochs": 5,
+            "num_mini_batches": 4,
+            "learning_rate": 1e-3,
+            "schedule": "adaptive",
+            "desired_kl": 0.01,
+            "gamma": 0.99,
+            "lam": 0.95,
+            "max_grad_norm": 1.0,
+            # bf16: networks under bfloat16 autocast, outputs/weights/optimizer float32 (ppo.py)
+            "use_mixed_precision": precision == "bf16",
+        },
+    }

@@ -1,0 +1,144 @@
+"""PPO with TumblerNet's concurrent estimator loss (paper eq. 16):
+
+    Loss = beta * loss_reg + (1 - beta) * loss_policy
+
+loss_policy is rsl-rl's PPO loss (clipped surrogate + value_coef * clipped value loss -
+entropy_coef * entropy), loss_reg the estimator's MSE (eq. 15) on the same minibatch.  The
+estimate feeds the actor undetached, so loss_policy also trains the estimator.
+
+Rollout, returns and storage are rsl-rl's; only `update` is rewritten, because rsl-rl's update
+builds and back-propagates its loss in one method with no hook for an extra term.  It keeps
+rsl-rl's semantics (adaptive-KL learning rate, per-network gradient clipping) and drops what this
+project does not use (RND, symmetry, multi-GPU, recurrent models), refusing those settings.
+
+use_mixed_precision=True runs every forward pass (rollout and update) under bfloat16 autocast,
+which the AMX units of recent Xeons execute several times faster than float32 matmuls; the
+output layers stay float32 (see networks.FullPrecisionLinear) and so do the optimizer and weights.
+"""
+from __future__ import annotations
+
+import contextlib
+import time
+
+import torch
+import torch.nn as nn
+
+from rsl_rl.algorithms import PPO
+
+from tumbler_app.learn.networks import keep_output_layer_fp32
+
+
+def combine_losses(policy_loss: torch.Tensor, reg_loss: torch.Tensor | None, beta: float) -> torch.Tensor:
+    """Eq. 16.  Without an estimator (vanilla ablation) the loss is plain PPO."""
+    if reg_loss is None:
+        return policy_loss
+    return beta * reg_loss + (1.0 - beta) * policy_loss
+
+
+class TumblerPPO(PPO):
+    """rsl-rl PPO whose update adds the estimator regression loss, weighted by beta."""
+
+    def __init__(self, actor, critic, storage, beta: float = 0.5, rnd_cfg=None, symmetry_cfg=None,
+                 multi_gpu_cfg=None, use_mixed_precision: bool = False, **kwargs) -> None:
+        if rnd_cfg or symmetry_cfg or multi_gpu_cfg:
+            raise ValueError("TumblerPPO supports neither RND, symmetry nor multi-GPU training")
+        if actor.is_recurrent or critic.is_recurrent:
+            raise ValueError("TumblerPPO supports feed-forward models only")
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must lie in [0, 1], got {beta}")
+        super().__init__(actor, critic, storage, **kwargs)
+        self.beta = beta
+        self.use_mixed_precision = use_mixed_precision
+        if use_mixed_precision:
+            for net in (actor.mlp, critic.mlp, getattr(actor, "estimator", None)):
+                if net is not None:
+                    keep_output_layer_fp32(net)
+        self.last_update_s = 0.0
+
+    def _autocast(self):
+        if not self.use_mixed_precision:
+            return contextlib.nullcontext()
+        return torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16)
+
+    def act(self, obs):
+        # Same precision as the update, so the stored log-probs match the recomputed ones.
+        with self._autocast():
+            return super().act(obs)
+
+    def compute_returns(self, obs) -> None:
+        with self._autocast():
+            super().compute_returns(obs)
+
+    def update(self) -> dict[str, float]:
+        start = time.perf_counter()
+        sums: dict[str, torch.Tensor] = {}
+        num_updates = 0
+        for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
+            with self._autocast():
+                losses = self._minibatch_losses(batch)
+            loss = combine_losses(losses["policy"], losses.get("estimator"), self.beta)
+
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+            nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+            self.optimizer.step()
+
+            for key, value in losses.items():
+                sums[key] = sums.get(key, 0.0) + value.detach()
+            num_updates += 1
+        # No-ops unless a config turns observation normalisation on (rsl-rl does the same here).
+        observations = self.storage.observations.flatten(0, 1)
+        self.actor.update_normalization(observations)
+        self.critic.update_normalization(observations)
+        self.storage.clear()
+        self.last_update_s = time.perf_counter() - start
+        # One host sync at the end instead of one per minibatch.
+        return {key: float(value) / num_updates for key, value in sums.items()}
+
+    def _minibatch_losses(self, batch) -> dict[str, torch.Tensor]:
+        """PPO loss terms and the estimator terms for one minibatch (one actor forward for both)."""
+        self.actor(batch.observations, stochastic_output=True)
+        log_prob = self.actor.get_output_log_prob(batch.actions)
+        entropy = self.actor.output_entropy.mean()
+        values = self.critic(batch.observations)
+        self._adapt_learning_rate(batch.old_distribution_params, self.actor.output_distribution_params)
+
+        surrogate = self._surrogate_loss(log_prob, batch)
+        value = self._value_loss(values, batch)
+        losses = {
+            "surrogate": surrogate,
+            "value": value,
+            "entropy": entropy,
+            "policy": surrogate + self.value_loss_coef * value - self.entropy_coef * entropy,
+        }
+        estimator = self.actor.estimator_losses(batch.observations) if hasattr(self.actor, "estimator_losses") else None
+        if estimator is not None:
+            losses.update(estimator)
+        return losses
+
+    def _surrogate_loss(self, log_prob: torch.Tensor, batch) -> torch.Tensor:
+        ratio = torch.exp(log_prob - batch.old_actions_log_prob.squeeze(-1))
+        advantages = batch.advantages.squeeze(-1)
+        clipped = torch.clamp(ratio, 1.0 - self.clip_param, 1.0 + self.clip_param)
+        return torch.max(-advantages * ratio, -advantages * clipped).mean()
+
+    def _value_loss(self, values: torch.Tensor, batch) -> torch.Tensor:
+        if not self.use_clipped_value_loss:
+            return (batch.returns - values).square().mean()
+        clipped = batch.values + (values - batch.values).clamp(-self.clip_param, self.clip_param)
+        return torch.max((values - batch.returns).square(), (clipped - batch.returns).square()).mean()
+
+    def _adapt_learning_rate(self, old_params, new_params) -> None:
+        """Adaptive schedule: shrink the step when the policy moved too far (KL), grow it when it
+        barely moved; the same thresholds and bounds as rsl-rl."""
+        if self.desired_kl is None or self.schedule != "adaptive":
+            return
+        with torch.no_grad():
+            kl = self.actor.get_kl_divergence(old_params, tuple(p.detach() for p in new_params)).mean().item()
+        if kl > 2.0 * self.desired_kl:
+            self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+        elif 0.0 < kl < 0.5 * self.desired_kl:
+            self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate

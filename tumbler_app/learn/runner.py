@@ -1,0 +1,137 @@
+"""rsl-rl's OnPolicyRunner with this project's run-dir conventions:
+
+  - checkpoints model_<iterations done>.pt on wall time (every few minutes) and at the end, the
+    newest few kept; their "infos" carry the run metadata (mode, ablation, ...);
+  - resume and --init read files with weights_only=True only (rsl-rl's own load unpickles freely);
+  - progress through `TrainingLog` (one line per iteration, JSON files, tensorboard).
+
+"iter" in these checkpoints counts completed iterations, so resuming continues exactly where the
+file left off.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+import time
+from pathlib import Path
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+import tumbler_app
+from tumbler_app.learn.checkpoint import (CheckpointError, FORMAT, atomic_torch_save, load_training_checkpoint,
+                                          plain_data, read_checkpoint_file, save_policy)
+from tumbler_app.learn.progress import TrainingLog, truncate_history
+
+_CHECKPOINT_NAME = re.compile(r"^model_(\d+)\.pt$")
+
+
+def list_checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    """(iterations done, path) of the training checkpoints in run_dir, oldest first."""
+    found = []
+    for path in Path(run_dir).glob("model_*.pt"):
+        match = _CHECKPOINT_NAME.match(path.name)
+        if match:
+            found.append((int(match.group(1)), path))
+    return sorted(found)
+
+
+def newest_checkpoint(run_dir: Path) -> Path | None:
+    found = list_checkpoints(run_dir)
+    return found[-1][1] if found else None
+
+
+class TumblerRunner(OnPolicyRunner):
+    def __init__(self, env, train_cfg: dict, run_dir: Path, run_meta: dict, target_iterations: int,
+                 save_minutes: float = 3.0, keep: int = 3) -> None:
+        # rsl-rl prints full model reprs and its obs-set table here; `describe()` says it in a line.
+        with contextlib.redirect_stdout(io.StringIO()):
+            super().__init__(env, train_cfg, log_dir=str(run_dir), device="cpu")
+        self.run_dir = Path(run_dir)
+        self.run_meta = run_meta
+        self.target_iterations = target_iterations
+        self.save_seconds = save_minutes * 60.0
+        self.keep = keep
+        self.logger = TrainingLog(str(run_dir), self.cfg, self.env.cfg, self.env.num_envs, self.is_distributed,
+                                  self.gpu_world_size, self.gpu_global_rank, self.device, run_dir=self.run_dir,
+                                  run_meta=run_meta, target_iterations=target_iterations)
+        self.logger.git_status_repos = [tumbler_app.__file__]   # record this project's diff, not rsl-rl's
+        self._last_save_time = time.monotonic()
+        self._saved_iterations: int | None = None
+
+    def describe(self) -> str:
+        """Layer widths of the networks, e.g. 'estimator 180-256-128-6, actor 51-512-256-128-12, ...'."""
+        def widths(mlp):
+            linears = [m for m in mlp.modules() if isinstance(m, torch.nn.Linear)]
+            return "-".join(str(n) for n in [linears[0].in_features] + [m.out_features for m in linears])
+        actor = self.alg.get_policy()
+        parts = [f"estimator {widths(actor.estimator)}"] if getattr(actor, "use_estimator", False) else []
+        parts += [f"actor {widths(actor.mlp)}", f"critic {widths(self.alg.critic.mlp)}"]
+        return ", ".join(parts)
+
+    # -- checkpoints ------------------------------------------------------------------------
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """OnPolicyRunner offers a checkpoint every iteration; write one every save_minutes."""
+        if time.monotonic() - self._last_save_time >= self.save_seconds:
+            self.save_checkpoint()
+
+    def save_checkpoint(self) -> Path | None:
+        """model_<iterations done>.pt now (unless already written for this iteration); prune old ones."""
+        done = self.logger.iterations_done
+        if done == self._saved_iterations or done == 0:
+            return None
+        data = self.alg.save()
+        data["iter"] = done
+        data["infos"] = plain_data({**self.run_meta, "iterations": done, "samples": self.logger.samples_done,
+                                    "wall_s": self.logger.wall_done_s})
+        path = self.run_dir / f"model_{done}.pt"
+        atomic_torch_save(data, path)
+        self._saved_iterations = done
+        self._last_save_time = time.monotonic()
+        for _, old in list_checkpoints(self.run_dir)[:-self.keep]:
+            old.unlink(missing_ok=True)
+        return path
+
+    def load(self, path: str, load_cfg=None, strict: bool = True, map_location=None) -> dict:
+        """Resume: weights, optimizer (incl. adaptive learning rate) and iteration count."""
+        data = load_training_checkpoint(path)
+        try:
+            self.alg.load(data, load_cfg, strict)
+        except (RuntimeError, KeyError, ValueError) as exc:
+            raise CheckpointError(f"{path}: does not fit this run's networks: {str(exc).splitlines()[0]}") from None
+        done = int(data["iter"])
+        self.current_learning_iteration = done
+        kept = truncate_history(self.run_dir, done)
+        self.logger.iterations_done = done
+        self.logger.samples_done = kept[-1]["samples"] if kept else 0
+        self.logger.wall_done_s = kept[-1]["wall_s"] if kept else 0.0
+        self._saved_iterations = done
+        return data.get("infos") or {}
+
+    def init_from(self, path: str | Path) -> str:
+        """Start from another run's weights (e.g. quad -> hind): actor, and critic when it fits;
+        neither optimizer nor iteration count.  Returns what was loaded, for the log."""
+        data = read_checkpoint_file(path)
+        if data.get("format") == FORMAT:
+            actor_state, critic_state = data.get("actor_state"), None
+        elif "actor_state_dict" in data:
+            actor_state, critic_state = data["actor_state_dict"], data.get("critic_state_dict")
+        else:
+            raise CheckpointError(f"{path}: neither a policy file nor a training checkpoint")
+        try:
+            self.alg.get_policy().load_state_dict(actor_state, strict=True)
+        except RuntimeError as exc:
+            raise CheckpointError(f"{path}: actor does not fit this run's actor: {str(exc).splitlines()[0]}") from None
+        if critic_state is None:
+            return "actor"
+        try:
+            self.alg.critic.load_state_dict(critic_state, strict=True)
+        except RuntimeError:
+            return "actor (critic shapes differ; fresh critic)"
+        return "actor and critic"
+
+    def save_deploy_policy(self, path: Path, extra_meta: dict | None = None) -> Path:
+        meta = {**self.run_meta, "iterations": self.logger.iterations_done, "samples": self.logger.samples_done,
+                "wall_s": self.logger.wall_done_s, **(extra_meta or {})}
+        return save_policy(path, self.alg.get_policy().state_dict(), meta)

@@ -1,0 +1,261 @@
+"""`tumbler train`: train a TumblerNet policy with PPO on the batched MuJoCo environment.
+
+A run dir holds run.json (the settings), model_<iterations>.pt checkpoints (newest few),
+progress.json / history.jsonl, tensorboard events, and at the end policy.pt (deploy format),
+policy.json (model card) and learning_curves.png.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import statistics
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from tumbler_app.learn.checkpoint import CheckpointError, plain_data, write_model_card
+from tumbler_app.learn.config import ABLATIONS, MODES, PRECISIONS, env_ablation, train_config
+from tumbler_app.learn.curves import plot_learning_curves
+from tumbler_app.learn.progress import read_history, read_progress
+from tumbler_app.learn.runner import TumblerRunner, list_checkpoints, newest_checkpoint
+
+DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ablation": "none", "beta": 0.5,
+            "terrain": "plane"}
+RUN_FILE = "run.json"
+# Settings that define a run; a resumed run keeps them (the iteration target may be raised).
+FIXED_ON_RESUME = ("mode", "ablation", "beta", "num_envs", "terrain", "seed")
+
+
+class UsageError(Exception):
+    pass
+
+
+def add_train_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--mode", choices=MODES, default=None, help="hind / front leg bipedal or quadruped (default hind)")
+    parser.add_argument("--num-envs", type=int, default=None, help="parallel environments (default 1024)")
+    parser.add_argument("--iterations", type=int, default=None,
+                        help="total PPO iterations of the run, 24 steps x num-envs each (default 1500)")
+    parser.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    parser.add_argument("--run-dir", type=Path, default=None, help="output folder (default runs/<mode>[-<ablation>])")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue from the newest checkpoint in the run dir towards the same iteration target")
+    parser.add_argument("--ablation", choices=ABLATIONS, default=None,
+                        help="vanilla: no estimator; no-r3 / no-r5: without smoothness / stability rewards")
+    parser.add_argument("--beta", type=float, default=None, help="estimator loss weight in [0, 1] (default 0.5)")
+    parser.add_argument("--terrain", default=None, help="training terrain (default plane)")
+    parser.add_argument("--precision", choices=PRECISIONS, default=None,
+                        help="bf16: bfloat16 autocast for the networks, faster on CPUs with AMX/AVX512-BF16 "
+                             "(default fp32; a resumed run keeps its own unless given)")
+    parser.add_argument("--threads", type=int, default=None, help="CPU threads for physics and torch (default all)")
+    parser.add_argument("--save-minutes", type=float, default=3.0, help="checkpoint every M minutes of wall time")
+    parser.add_argument("--keep", type=int, default=3, help="how many newest checkpoints to keep")
+    parser.add_argument("--init", type=Path, default=None,
+                        help="start from another run's weights (policy file or model_*.pt), e.g. quad -> hind")
+
+
+def _read_run_file(run_dir: Path) -> dict:
+    path = run_dir / RUN_FILE
+    if not path.is_file():
+        raise UsageError(f"{run_dir} has no {RUN_FILE}; nothing to resume")
+    return json.loads(path.read_text())
+
+
+def resolve_settings(args: argparse.Namespace) -> dict:
+    """CLI arguments (+ run.json on resume) -> validated settings; UsageError on bad values."""
+    given = {k: getattr(args, k, None) for k in DEFAULTS}
+    if given["mode"] is not None and given["mode"] not in MODES:
+        raise UsageError(f"unknown mode {given['mode']!r}; choose from {', '.join(MODES)}")
+    if given["ablation"] is not None and given["ablation"] not in ABLATIONS:
+        raise UsageError(f"unknown ablation {given['ablation']!r}; choose from {', '.join(ABLATIONS)}")
+    for name in ("num_envs", "iterations", "threads", "keep"):
+        value = getattr(args, name, None)
+        if value is not None and value <= 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be a positive integer, got {value}")
+    if getattr(args, "save_minutes", 3.0) <= 0:
+        raise UsageError(f"--save-minutes must be positive, got {args.save_minutes}")
+    if given["beta"] is not None and not 0.0 <= given["beta"] <= 1.0:
+        raise UsageError(f"--beta must lie in [0, 1], got {given['beta']}")
+    if args.resume and args.init is not None:
+        raise UsageError("--resume continues a run from its own checkpoint; it cannot be combined with --init")
+
+    mode = given["mode"] or DEFAULTS["mode"]
+    ablation = given["ablation"] or DEFAULTS["ablation"]
+    run_dir = args.run_dir or Path("runs") / (mode if ablation == "none" else f"{mode}-{ablation}")
+    precision = getattr(args, "precision", None)
+    if precision is not None and precision not in PRECISIONS:
+        raise UsageError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")
+    settings = {"run_dir": Path(run_dir), "threads": args.threads or os.cpu_count() or 1,
+                "save_minutes": args.save_minutes, "keep": args.keep, "resume": args.resume,
+                "init": args.init, "checkpoint": None}
+
+    if args.resume:
+        stored = _read_run_file(settings["run_dir"])
+        for key in FIXED_ON_RESUME:
+            if given[key] is not None and given[key] != stored[key]:
+                raise UsageError(f"--{key.replace('_', '-')} {given[key]} differs from the run's {stored[key]}; "
+                                 f"a resumed run keeps its settings")
+        settings.update({k: stored[k] for k in FIXED_ON_RESUME})
+        settings["iterations"] = given["iterations"] or stored["iterations"]
+        settings["precision"] = precision or stored.get("precision", "fp32")
+        settings["checkpoint"] = newest_checkpoint(settings["run_dir"])
+        if settings["checkpoint"] is None:
+            raise UsageError(f"{settings['run_dir']} holds no model_*.pt checkpoint to resume from")
+    else:
+        if list_checkpoints(settings["run_dir"]):
+            raise UsageError(f"{settings['run_dir']} already holds checkpoints; pass --resume to continue it "
+                             f"or choose another --run-dir")
+        if args.init is not None and not Path(args.init).is_file():
+            raise UsageError(f"--init {args.init}: no such file")
+        settings.update({k: (given[k] if given[k] is not None else DEFAULTS[k]) for k in DEFAULTS})
+        settings["mode"], settings["ablation"] = mode, ablation
+        settings["precision"] = precision or "fp32"
+    return settings
+
+
+def _versions() -> dict:
+    found = {}
+    for package in ("torch", "rsl-rl-lib", "mujoco", "tumbler-app"):
+        try:
+            found[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[package] = None
+    return found
+
+
+def make_env(settings: dict, seed: int):
+    try:
+        from tumbler_app.sim.env import EnvConfig, TumblerEnv
+    except ImportError as exc:
+        raise UsageError(f"the training environment is not available ({exc})") from None
+    config = EnvConfig(mode=settings["mode"], num_envs=settings["num_envs"], terrain=settings["terrain"], seed=seed,
+                       threads=settings["threads"], ablation=env_ablation(settings["ablation"]))
+    try:
+        return TumblerEnv(config)
+    except ValueError as exc:   # the env validates its config (terrain names, ...)
+        raise UsageError(f"environment: {exc}") from None
+
+
+def randomize_episode_progress(env) -> None:
+    """Spread the envs over their episodes so timeouts do not arrive in lockstep.  In place,
+    because the env's episode_length_buf may share memory with its own counter (rsl-rl's
+    init_at_random_ep_len rebinds the attribute instead)."""
+    high = int(env.max_episode_length)
+    env.episode_length_buf[:] = torch.randint_like(env.episode_length_buf, high=high)
+
+
+def _recent_mean(history: list[dict], key: str, n: int = 10) -> float | None:
+    values = [r[key] for r in history[-n:] if r.get(key) is not None]
+    return statistics.mean(values) if values else None
+
+
+def build_model_card(run_dir: Path, run_meta: dict, train_cfg: dict) -> dict:
+    """What a reader of a checkpoint wants to know: how it was trained and how far it got."""
+    history = read_history(run_dir)
+    progress = read_progress(run_dir) or {}
+    algorithm = {k: v for k, v in train_cfg["algorithm"].items() if k != "class_name"}
+    return {
+        **{k: run_meta.get(k) for k in ("mode", "ablation", "beta", "seed", "num_envs", "terrain", "precision")},
+        "iterations": progress.get("iteration", 0),
+        "target_iterations": run_meta["iterations"],
+        "samples": progress.get("samples", 0),
+        "wall_s": progress.get("wall_s"),
+        "final (mean of last 10 iterations)": {
+            "mean_reward": _recent_mean(history, "mean_reward"),
+            "mean_episode_length": _recent_mean(history, "mean_episode_length"),
+            "estimator_loss": _recent_mean(history, "estimator_loss"),
+            "samples_per_s": _recent_mean(history, "samples_per_s"),
+        },
+        "ppo": {**algorithm, "num_steps_per_env": train_cfg["num_steps_per_env"]},
+        "networks": {"actor": train_cfg["actor"]["hidden_dims"], "critic": train_cfg["critic"]["hidden_dims"],
+                     "estimator": train_cfg["actor"]["estimator_hidden_dims"] if run_meta["ablation"] != "vanilla"
+                     else None},
+        "env_cfg": run_meta.get("env_cfg"),
+        "init": run_meta.get("init"),
+        "versions": run_meta.get("versions"),
+        "run_dir": str(run_dir),
+        "created": datetime.datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def _header(settings: dict, runner: TumblerRunner, loaded: str) -> str:
+    start = runner.current_learning_iteration
+    return (f"tumbler train: mode {settings['mode']}, ablation {settings['ablation']}, beta {settings['beta']}, "
+            f"{settings['num_envs']} envs x {runner.cfg['num_steps_per_env']} steps, {settings['precision']}, "
+            f"iterations {start} -> "
+            f"{settings['iterations']}, threads {settings['threads']}, run dir {settings['run_dir']}{loaded}\n"
+            f"networks: {runner.describe()}")
+
+
+def _train(settings: dict) -> int:
+    run_dir = settings["run_dir"]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(settings["threads"])
+    start_iteration = 0
+    if settings["resume"]:
+        start_iteration = int(settings["checkpoint"].stem.split("_")[1])
+    # A resumed segment gets a fresh random stream rather than replaying the first one.
+    seed = settings["seed"] + start_iteration
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+
+    env = make_env(settings, seed)
+    train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"])
+    run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
+    run_meta.update(iterations=settings["iterations"], precision=settings["precision"],
+                    env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
+                    init=str(settings["init"]) if settings["init"] else None)
+    if settings["resume"]:
+        run_meta["init"] = _read_run_file(run_dir).get("init")
+    (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
+
+    runner = TumblerRunner(env, train_cfg, run_dir, run_meta, settings["iterations"],
+                           save_minutes=settings["save_minutes"], keep=settings["keep"])
+    loaded = ""
+    if settings["resume"]:
+        runner.load(str(settings["checkpoint"]))
+        loaded = f", resumed from {settings['checkpoint'].name}"
+    elif settings["init"] is not None:
+        loaded = f", {runner.init_from(settings['init'])} from {settings['init']}"
+    print(_header(settings, runner, loaded), flush=True)
+
+    remaining = settings["iterations"] - runner.current_learning_iteration
+    interrupted = False
+    started = time.monotonic()
+    if remaining > 0:
+        try:
+            if train_cfg["init_at_random_ep_len"]:
+                randomize_episode_progress(env)
+            runner.learn(remaining, init_at_random_ep_len=False)
+        except KeyboardInterrupt:
+            interrupted = True
+            print("\ninterrupted: saving a checkpoint", flush=True)
+    else:
+        print("the run already reached its iteration target", flush=True)
+    checkpoint = runner.save_checkpoint() or newest_checkpoint(run_dir)
+    if runner.logger.writer is not None:
+        runner.logger.writer.close()
+
+    policy_path = runner.save_deploy_policy(run_dir / "policy.pt")
+    card = write_model_card(policy_path, build_model_card(run_dir, run_meta, train_cfg))
+    curves = plot_learning_curves(run_dir)
+    print(f"done in {time.monotonic() - started:.0f} s: checkpoint {checkpoint}, policy {policy_path}, "
+          f"card {card}, curves {curves}", flush=True)
+    return 130 if interrupted else 0
+
+
+def run_train(args: argparse.Namespace) -> int:
+    try:
+        settings = resolve_settings(args)
+        return _train(settings)
+    except UsageError as exc:
+        print(f"tumbler train: error: {exc}", file=sys.stderr)
+        return 2
+    except CheckpointError as exc:
+        print(f"tumbler train: error: {exc}", file=sys.stderr)
+        return 1
