@@ -42,7 +42,9 @@ def survival(policy, mode: str, agents: int = 100, seed: int = 0, seconds: float
             "stand_up_time_s": float((track.stand_step[stood] * CONTROL_DT).mean()) if stood.any() else None,
             "vx_error": tracking["vx_error"], "vx_rmse": tracking["vx_rmse"],
             "failed_rate": float(track.failed.mean()), "bar": BARS[mode],
-            "passed": bool(ok.mean() >= BARS[mode] and tracking["vx_error"] <= 0.15)}
+            # bars: mean forward error <= 0.15 m/s on two legs, vx RMSE <= 0.15 m/s on four
+            "passed": bool(ok.mean() >= BARS[mode]
+                           and tracking["vx_rmse" if mode == "quad" else "vx_error"] <= 0.15)}
 
 
 def velocity_tracking(policy, mode: str, agents: int = 100, seed: int = 1, settle_s: float = 3.0,
