@@ -1,0 +1,86 @@
+"""The real-time loop, ticked by hand (no browser): requests from the panel, pause and single
+step, clamping, live mode and terrain switches, and failures that must not stop the loop."""
+import numpy as np
+import pytest
+
+from tumbler_app.app.app import TumblerApp
+from tumbler_app.app.policies import load_all
+
+
+@pytest.fixture
+def app(untrained_checkpoints, port):
+    app = TumblerApp(load_all(untrained_checkpoints), "hind", "plane", port=port)
+    yield app
+    app.close()
+
+
+def test_ticks_step_the_simulation_and_show_the_untrained_card(app):
+    for _ in range(3):
+        app.tick()
+    assert app.last_report.step == 3
+    assert "UNTRAINED" in app.readouts.status.content
+    assert app.panel.mode_buttons["front"].disabled          # no front.pt in the folder
+    assert app.panel.mode_buttons["quad"].disabled is False
+
+
+def test_a_failing_request_is_reported_and_the_loop_goes_on(app, monkeypatch):
+    shown = []
+    monkeypatch.setattr(app.notifier, "show", lambda title, body, **kw: shown.append((title, body)))
+    app.inbox.post("broken button", lambda: 1 / 0)
+    app.tick()
+    app.tick()
+    assert shown and "broken button" in shown[0][0] and "ZeroDivisionError" in shown[0][1]
+    assert app.last_report.step == 2
+
+
+def test_a_failing_gui_callback_never_raises(app, monkeypatch):
+    from tumbler_app.app.notices import guarded
+
+    shown = []
+    monkeypatch.setattr(app.notifier, "show", lambda title, body, **kw: shown.append(title))
+    guarded(app.notifier, "demo")(lambda event: [][1])(None)
+    assert shown == ["demo failed"]
+
+
+def test_pause_and_single_step(app):
+    app.tick()
+    app.panel.toggle_pause()
+    assert app.paused and app.panel.pause_button.label == "Resume" and not app.panel.step_button.disabled
+    app.tick()
+    app.tick()
+    assert app.last_report.step == 1
+    app._actions().single_step()
+    app.tick()
+    app.tick()
+    assert app.last_report.step == 2
+    app.panel.toggle_pause()
+    app.tick()
+    assert app.last_report.step == 3
+
+
+def test_out_of_range_gui_values_are_clamped(app):
+    app.panel.vx.value = 7.0
+    app.panel.yaw.value = -3.0
+    app.panel.push_strength.value = 50.0
+    app.tick()
+    assert app.last_report.command.tolist() == [1.0, 0.0, -1.0]
+    assert app.panel._strength() == 3.0
+
+
+def test_mode_switch_and_terrain_change_from_the_panel(app):
+    app.tick()
+    actions = app._actions()
+    actions.set_mode("quad")
+    app.tick()
+    assert app.sim.mode == "quad" and app.last_report.mode == "quad"
+    assert app.panel.mode_buttons["quad"].label.endswith("(active)")
+    actions.set_mode("front")                # disabled mode: refused, reported, loop goes on
+    app.tick()
+    assert app.sim.mode == "quad"
+    actions.set_terrain("slope")
+    app.tick()
+    assert app.sim.terrain == "slope" and app.panel.terrain.value == "slope"
+    actions.push(np.array([0.0, 1.0]), 1.0)
+    actions.push(None, 1.0)                  # random direction
+    app.tick()
+    assert app.counts["push"] == 2

@@ -1,0 +1,98 @@
+"""The app's live simulation: one control step per call, pushes, live mode switches, terrain
+changes and recovery from an unstable state, all without a browser."""
+import numpy as np
+import pytest
+
+from conftest import hold_pose_policy
+from tumbler_app.app.simulation import LiveSimulation, clamp_command
+
+
+@pytest.fixture
+def sim():
+    return LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
+
+
+def test_commands_are_clamped_to_the_trained_ranges():
+    assert clamp_command([5.0, -3.0, np.nan]).tolist() == [1.0, -1.0, 0.0]
+    assert clamp_command([0.3, 0.0, -0.5]).tolist() == [0.3, 0.0, -0.5]
+
+
+def test_a_step_is_four_physics_steps_and_reaches_the_controller(sim):
+    t0 = sim.data.time
+    report = sim.step([0.4, -0.2, 9.0])
+    assert sim.data.time == pytest.approx(t0 + 4 * 0.005)
+    assert report.command.tolist() == [0.4, -0.2, 1.0]
+    # the command the policy saw, decoded from its observation
+    np.testing.assert_allclose(report.controller_command, [0.4, -0.2, 1.0], atol=1e-6)
+    assert report.events and report.events[0].kind == "reset"
+
+
+def test_hold_pose_robot_stands_and_truth_is_finite(sim):
+    for _ in range(50):
+        report = sim.step([0, 0, 0])
+    assert 0.2 < sim.data.qpos[2] < 0.4
+    for name in ("velocity_true", "com_cop_true", "velocity_estimate", "com_cop_estimate"):
+        assert np.isfinite(getattr(report, name)).all(), name
+    assert report.on_four_feet and not report.upright   # hind mode, still on four legs
+
+
+def test_push_is_a_velocity_kick_in_the_heading_frame(sim):
+    for _ in range(10):
+        sim.step([0, 0, 0])
+    sim.push([1.0, 0.0], 1.5)          # "push forward": on four legs the nose gives the heading
+    event = sim.take_events()[-1]
+    assert event.kind == "push"
+    kick = np.subtract(event.data["velocity_after"], event.data["velocity_before"])
+    assert np.linalg.norm(kick) == pytest.approx(1.5)
+    assert kick[0] == pytest.approx(1.5, abs=0.05)   # the robot faces +x after a reset
+    with pytest.raises(ValueError):
+        sim.push([0.0, 0.0], 1.0)
+
+
+def test_mode_switch_swaps_the_policy_without_moving_the_robot(sim):
+    for _ in range(10):
+        sim.step([0, 0, 0])
+    before = sim.data.qpos.copy()
+    sim.set_mode("quad")
+    np.testing.assert_array_equal(sim.data.qpos, before)
+    assert sim.controller.policy is sim.policies["quad"]
+    assert sim.step([0, 0, 0]).mode == "quad"
+    with pytest.raises(ValueError, match="front"):
+        sim.set_mode("front")
+
+
+def test_unstable_state_is_reset_and_reported(sim):
+    sim.step([0, 0, 0])
+    sim.data.qvel[0] = 1e6                      # huge velocity
+    report = sim.step([0, 0, 0])
+    kinds = [e.kind for e in report.events]
+    assert "unstable" in kinds and "reset" in kinds
+    assert np.abs(sim.data.qvel).max() < 1.0 and np.isfinite(sim.data.qpos).all()
+    sim.data.qvel[3] = np.nan                   # NaN: MuJoCo resets by itself, we still report it
+    assert "unstable" in [e.kind for e in sim.step([0, 0, 0]).events]
+
+
+def test_terrain_change_rebuilds_the_model_and_resets(sim):
+    version = sim.model_version
+    sim.set_terrain("uneven4")
+    assert sim.model_version == version + 1 and sim.terrain == "uneven4"
+    assert sim.data.qpos[2] > float(sim.ground(0.0, 0.0)) + 0.3
+    report = sim.step([0, 0, 0])
+    assert [e.kind for e in report.events][-2:] == ["reset", "terrain"]
+
+
+def test_a_fall_and_a_recovery_are_events(sim):
+    sim.set_mode("quad")
+    sim.step([0, 0, 0])
+    sim.data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)   # upside down
+    sim.data.qpos[2] = 0.2
+    kinds = []
+    for _ in range(10):
+        kinds += [e.kind for e in sim.step([0, 0, 0]).events]
+    assert "fall" in kinds
+    sim.data.qpos[2] = 0.34                     # stood back up (teleported, not a reset)
+    sim.data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+    sim.data.qvel[:] = 0.0
+    for _ in range(25):
+        kinds += [e.kind for e in sim.step([0, 0, 0]).events]
+    assert "recovery" in kinds

@@ -1,0 +1,367 @@
+"""The learner: networks, the concurrent estimator loss, checkpoints, export, and short training
+runs (a stand-in env for the runner's bookkeeping, the real MuJoCo env for the end-to-end run)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from tumbler_app.learn import checkpoint as ckpt
+from tumbler_app.learn.config import train_config
+from tumbler_app.learn.networks import TumblerNet
+from tumbler_app.learn.ppo import TumblerPPO, combine_losses
+from tumbler_app.learn.runner import TumblerRunner, list_checkpoints
+from tumbler_app.learn.train import UsageError, add_train_args, resolve_settings, run_train
+
+CRITIC_DIM = 84
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    # These batches are tiny: a second thread only adds barrier waits (costly on a busy machine).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+class StandInEnv:
+    """rsl-rl VecEnv with the real env's observation groups and trivial dynamics: reward for
+    actions near zero, random terminations, estimator target a function of the history."""
+
+    num_actions = 12
+
+    def __init__(self, num_envs: int = 32, seed: int = 0):
+        self.num_envs = num_envs
+        self.max_episode_length = 50
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
+        self.device = "cpu"
+        self.cfg = {"stand_in": True, "num_envs": num_envs}
+        self.gen = torch.Generator().manual_seed(seed)
+
+    def get_observations(self) -> TensorDict:
+        n, g = self.num_envs, self.gen
+        history = torch.randn(n, 180, generator=g)
+        return TensorDict({
+            "policy": history[:, -45:].clone(),
+            "history": history,
+            "critic": torch.randn(n, CRITIC_DIM, generator=g),
+            "estimator_target": history[:, :6] * 0.5,
+        }, batch_size=[n])
+
+    def step(self, actions: torch.Tensor):
+        self.episode_length_buf += 1
+        time_outs = self.episode_length_buf >= self.max_episode_length
+        dones = time_outs | (torch.rand(self.num_envs, generator=self.gen) < 0.02)
+        self.episode_length_buf[dones] = 0
+        rewards = torch.exp(-actions.square().mean(dim=1))
+        return self.get_observations(), rewards, dones, {"time_outs": time_outs, "log": {"/stand_in": 1.0}}
+
+
+def make_alg(env, beta=0.5, ablation="none", seed=0) -> TumblerPPO:
+    torch.manual_seed(seed)
+    cfg = train_config(ablation=ablation, beta=beta)
+    cfg["multi_gpu"] = None
+    return TumblerPPO.construct_algorithm(env.get_observations(), env, cfg, "cpu")
+
+
+def fill_rollout(alg, env, steps=24):
+    with torch.inference_mode():
+        obs = env.get_observations()
+        for _ in range(steps):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards, dones, extras)
+        alg.compute_returns(obs)
+
+
+def params(module):
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def changed(before, module):
+    return any(not torch.equal(a, b.detach()) for a, b in zip(before, module.parameters()))
+
+
+# ---------------------------------------------------------------- networks and losses
+
+def test_network_shapes():
+    net = TumblerNet()
+    actions, estimate = net(torch.zeros(5, 45), torch.zeros(5, 180))
+    assert actions.shape == (5, 12) and estimate.shape == (5, 6)
+    assert net.mlp[0].in_features == 51 and net.estimator[0].in_features == 180
+    assert [m.out_features for m in net.mlp if isinstance(m, torch.nn.Linear)] == [512, 256, 128, 12]
+    assert [m.out_features for m in net.estimator if isinstance(m, torch.nn.Linear)] == [256, 128, 6]
+    vanilla = TumblerNet(use_estimator=False)
+    actions, estimate = vanilla(torch.zeros(3, 45), torch.zeros(3, 180))
+    assert vanilla.mlp[0].in_features == 45 and actions.shape == (3, 12) and torch.isnan(estimate).all()
+
+    env = StandInEnv(8)
+    alg = make_alg(env)
+    assert alg.actor.mlp[0].in_features == 51 and alg.critic.mlp[0].in_features == CRITIC_DIM
+    assert alg.actor(env.get_observations()).shape == (8, 12)
+    assert make_alg(env, ablation="vanilla").actor.mlp[0].in_features == 45
+
+
+def test_policy_gradient_reaches_estimator():
+    env = StandInEnv(16)
+    actor = make_alg(env).actor
+    obs = env.get_observations()
+    actor(obs, stochastic_output=True)
+    policy_loss = -actor.get_output_log_prob(torch.randn(16, 12)).mean()   # a policy-gradient-shaped loss
+    policy_loss.backward()
+    grads = [p.grad for p in actor.estimator.parameters()]
+    assert all(g is not None for g in grads) and sum(g.abs().sum() for g in grads) > 0
+
+
+def test_actor_never_reads_the_estimator_target():
+    env = StandInEnv(4)
+    actor = make_alg(env).actor
+    obs = env.get_observations()
+    before = actor(obs)
+    obs["estimator_target"] = obs["estimator_target"] + 100.0
+    assert torch.equal(before, actor(obs))
+
+
+def test_estimator_loss_is_eq15():
+    env = StandInEnv(6)
+    actor = make_alg(env).actor
+    obs = env.get_observations()
+    actor(obs)
+    losses = actor.estimator_losses(obs)
+    err = (actor.last_estimate - obs["estimator_target"]).square()
+    assert torch.allclose(losses["estimator"], err[:, :3].mean() + err[:, 3:].mean())
+
+
+def test_beta_weighting():
+    p, r = torch.tensor(2.0), torch.tensor(6.0)
+    assert combine_losses(p, r, 0.5) == 4.0
+    assert combine_losses(p, r, 0.25) == 0.25 * 6 + 0.75 * 2
+    assert combine_losses(p, None, 0.5) == 2.0          # vanilla: plain PPO
+
+    env = StandInEnv(32)
+    # beta = 1: the regression loss alone; only the estimator learns.
+    alg = make_alg(env, beta=1.0)
+    head, critic, estimator = params(alg.actor.mlp), params(alg.critic), params(alg.actor.estimator)
+    fill_rollout(alg, env)
+    losses = alg.update()
+    assert not changed(head, alg.actor.mlp) and not changed(critic, alg.critic)
+    assert changed(estimator, alg.actor.estimator)
+    assert {"estimator", "estimator_velocity", "estimator_com_cop", "surrogate", "value"} <= set(losses)
+    assert all(math.isfinite(v) for v in losses.values())
+    # beta = 0: the policy loss alone still moves the estimator (the estimate is not detached).
+    alg = make_alg(env, beta=0.0)
+    estimator = params(alg.actor.estimator)
+    fill_rollout(alg, env)
+    alg.update()
+    assert changed(estimator, alg.actor.estimator)
+
+
+def test_mixed_precision_update_runs():
+    env = StandInEnv(32)
+    torch.manual_seed(0)
+    cfg = train_config()
+    cfg["multi_gpu"] = None
+    cfg["algorithm"]["use_mixed_precision"] = True
+    alg = TumblerPPO.construct_algorithm(env.get_observations(), env, cfg, "cpu")
+    fill_rollout(alg, env)
+    assert alg.storage.values.dtype == torch.float32
+    losses = alg.update()
+    assert all(math.isfinite(v) for v in losses.values())
+    assert all(p.dtype == torch.float32 for p in alg.actor.parameters())
+
+
+# ---------------------------------------------------------------- checkpoints
+
+def saved_policy(tmp_path, ablation="none"):
+    env = StandInEnv(4)
+    actor = make_alg(env, ablation=ablation).actor
+    path = ckpt.save_policy(tmp_path / f"{ablation}.pt", actor.state_dict(), {"mode": "hind", "ablation": ablation})
+    return actor, path, env
+
+
+def test_checkpoint_round_trip(tmp_path):
+    actor, path, env = saved_policy(tmp_path)
+    policy = ckpt.load_policy(path)
+    assert (policy.mode, policy.ablation, policy.has_estimator) == ("hind", "none", True)
+    obs = env.get_observations()
+    actions, estimate = policy(obs["policy"].numpy(), obs["history"].numpy())
+    assert actions.shape == (4, 12) and estimate.shape == (4, 6) and actions.dtype == np.float32
+    with torch.no_grad():
+        expected = actor(obs)
+    np.testing.assert_allclose(actions, expected.numpy(), atol=1e-6)
+    np.testing.assert_allclose(estimate, actor.last_estimate.numpy(), atol=1e-6)
+    card = ckpt.write_model_card(path, {"mode": "hind", "iterations": np.int64(3)})
+    assert card == path.with_suffix(".json") and json.loads(card.read_text())["iterations"] == 3
+    with pytest.raises(ValueError, match=r"\(B, 45\)"):
+        policy(np.zeros((1, 44), np.float32), np.zeros((1, 180), np.float32))
+
+    vanilla = ckpt.load_policy(saved_policy(tmp_path, "vanilla")[1])
+    actions, estimate = vanilla(np.zeros((1, 45), np.float32), np.zeros((1, 180), np.float32))
+    assert not vanilla.has_estimator and actions.shape == (1, 12) and np.isnan(estimate).all()
+
+
+def test_checkpoint_refusals(tmp_path):
+    with pytest.raises(ckpt.CheckpointError, match="no such"):
+        ckpt.load_policy(tmp_path / "missing.pt")
+
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(os.urandom(2048))
+    with pytest.raises(ckpt.CheckpointError, match="corrupt.pt"):
+        ckpt.load_policy(corrupt)
+
+    _, good, _ = saved_policy(tmp_path)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:5000])
+    with pytest.raises(ckpt.CheckpointError, match="truncated.pt"):
+        ckpt.load_policy(truncated)
+
+    state = TumblerNet().state_dict()
+    state["mlp.0.weight"] = torch.zeros(512, 50)       # actor input 50 instead of 51
+    wrong = tmp_path / "wrong_shape.pt"
+    torch.save({"format": ckpt.FORMAT, "version": 1, "actor_state": state, "meta": {"mode": "hind"}}, wrong)
+    with pytest.raises(ckpt.CheckpointError, match="wrong_shape.pt.*actor input 50"):
+        ckpt.load_policy(wrong)
+
+    torch.save({"format": ckpt.FORMAT, "version": 1, "actor_state": TumblerNet().state_dict(),
+                "meta": {"mode": "moonwalk"}}, tmp_path / "mode.pt")
+    with pytest.raises(ckpt.CheckpointError, match="moonwalk"):
+        ckpt.load_policy(tmp_path / "mode.pt")
+
+    torch.save(torch.zeros(3), tmp_path / "tensor.pt")
+    with pytest.raises(ckpt.CheckpointError, match="expected a dict"):
+        ckpt.load_policy(tmp_path / "tensor.pt")
+
+
+class _RunsCodeWhenUnpickled:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))   # unpickling would create the marker file
+
+
+def test_pickled_code_is_never_run(tmp_path):
+    marker = tmp_path / "code_ran"
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": ckpt.FORMAT, "version": 1, "actor_state": TumblerNet().state_dict(),
+                "meta": {"mode": "hind"}, "payload": _RunsCodeWhenUnpickled(marker)}, evil)
+    with pytest.raises(ckpt.CheckpointError, match="evil.pt.*refused"):
+        ckpt.load_policy(evil)
+    assert not marker.exists()
+
+
+# ---------------------------------------------------------------- export
+
+def test_export_reproduces_torch(tmp_path):
+    from tumbler_app.learn.export import export_policy
+    for ablation in ("none", "vanilla"):
+        _, path, _ = saved_policy(tmp_path, ablation)
+        report = export_policy(path, tmp_path / "export")
+        assert report["ok"], report
+        assert max(report["max_abs_difference"].values()) < 1e-5
+    scripted = torch.jit.load(str(tmp_path / "export" / "none.torchscript.pt"))
+    actions, estimate = scripted(torch.zeros(2, 45), torch.zeros(2, 180))
+    assert actions.shape == (2, 12) and estimate.shape == (2, 6)
+
+
+# ---------------------------------------------------------------- runner and CLI
+
+def parse(*argv):
+    parser = argparse.ArgumentParser()
+    add_train_args(parser)
+    return parser.parse_args(list(argv))
+
+
+def test_runner_checkpoints_resume_and_prune(tmp_path):
+    meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 16, "terrain": "plane", "seed": 0,
+            "iterations": 4}
+    env = StandInEnv(16)
+    runner = TumblerRunner(env, train_config(), tmp_path, meta, 4, save_minutes=0.0, keep=2)
+    runner.learn(3)
+    runner.save_checkpoint()
+    assert [i for i, _ in list_checkpoints(tmp_path)] == [2, 3]     # saved every iteration, newest 2 kept
+    training = ckpt.load_training_checkpoint(tmp_path / "model_3.pt")   # weights_only, optimizer included
+    assert training["iter"] == 3 and training["infos"]["mode"] == "hind"
+    assert ckpt.load_policy(tmp_path / "model_3.pt").mode == "hind"
+
+    resumed = TumblerRunner(StandInEnv(16), train_config(), tmp_path, meta, 4, save_minutes=0.0, keep=2)
+    resumed.load(str(tmp_path / "model_2.pt"))      # an older one: iteration 3 is trained again
+    assert resumed.current_learning_iteration == 2
+    assert resumed.alg.learning_rate == pytest.approx(training_lr(tmp_path / "model_2.pt"))
+    resumed.learn(2)
+    resumed.save_checkpoint()
+    history = [json.loads(line)["iteration"] for line in (tmp_path / "history.jsonl").read_text().splitlines()]
+    assert history == [1, 2, 3, 4]
+    assert json.loads((tmp_path / "progress.json").read_text())["iteration"] == 4
+    assert list_checkpoints(tmp_path)[-1][0] == 4
+
+
+def test_init_from_another_run(tmp_path):
+    meta = {"mode": "quad", "ablation": "none", "beta": 0.5, "num_envs": 8, "terrain": "plane", "seed": 0,
+            "iterations": 1}
+    torch.manual_seed(1)
+    source = TumblerRunner(StandInEnv(8), train_config(), tmp_path / "quad", meta, 1)
+    source.logger.iterations_done = 1
+    training_file = source.save_checkpoint()
+    policy_file = source.save_deploy_policy(tmp_path / "quad.pt")
+    for path, loaded in ((policy_file, "actor"), (training_file, "actor and critic")):
+        torch.manual_seed(2)
+        target = TumblerRunner(StandInEnv(8), train_config(), tmp_path / "hind", {**meta, "mode": "hind"}, 1)
+        assert target.init_from(path) == loaded
+        assert all(torch.equal(a, b) for a, b in zip(source.alg.actor.parameters(), target.alg.actor.parameters()))
+        assert target.current_learning_iteration == 0
+    vanilla = TumblerRunner(StandInEnv(8), train_config(ablation="vanilla"), tmp_path / "v", meta, 1)
+    with pytest.raises(ckpt.CheckpointError, match="does not fit"):
+        vanilla.init_from(policy_file)
+
+
+def training_lr(path):
+    return ckpt.load_training_checkpoint(path)["optimizer_state_dict"]["param_groups"][0]["lr"]
+
+
+def test_train_cli_rejects_bad_values(tmp_path, capsys):
+    for argv in (["--num-envs", "0"], ["--iterations", "-3"], ["--beta", "1.5"], ["--threads", "0"],
+                 ["--save-minutes", "0"], ["--keep", "0"]):
+        assert run_train(parse(*argv, "--run-dir", str(tmp_path / "r"))) == 2
+        assert "error" in capsys.readouterr().err
+    assert run_train(parse("--resume", "--run-dir", str(tmp_path / "nothing"))) == 2
+    assert "nothing to resume" in capsys.readouterr().err
+    bad_mode = parse("--run-dir", str(tmp_path / "r"))
+    bad_mode.mode = "moonwalk"
+    assert run_train(bad_mode) == 2
+    assert "unknown mode 'moonwalk'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        parse("--mode", "moonwalk")
+    with pytest.raises(UsageError, match="--init"):
+        resolve_settings(parse("--init", str(tmp_path / "none.pt"), "--run-dir", str(tmp_path / "r")))
+
+
+def test_short_training_on_the_real_env(tmp_path, capsys):
+    pytest.importorskip("tumbler_app.sim.env")
+    run_dir = tmp_path / "hind"
+    common = ["--num-envs", "64", "--threads", "1", "--run-dir", str(run_dir)]
+    assert run_train(parse(*common, "--iterations", "2")) == 0
+    out = capsys.readouterr().out
+    assert "it     2/2" in out and "est loss" in out
+    assert list_checkpoints(run_dir)[-1][0] == 2
+    # --resume with a raised target continues the iteration count, optimizer included.
+    assert run_train(parse(*common, "--iterations", "3", "--resume")) == 0
+    assert "resumed from model_2.pt" in capsys.readouterr().out
+    history = [json.loads(line) for line in (run_dir / "history.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in history] == [1, 2, 3]
+    assert all(math.isfinite(v) for r in history for v in r["losses"].values())
+    assert history[-1]["samples"] == 3 * 24 * 64
+    assert list_checkpoints(run_dir)[-1][0] == 3
+    policy = ckpt.load_policy(run_dir / "policy.pt")
+    assert policy.mode == "hind" and json.loads((run_dir / "policy.json").read_text())["iterations"] == 3
+    assert (run_dir / "learning_curves.png").stat().st_size > 10_000
+    assert any(p.name.startswith("events.out.tfevents") for p in run_dir.iterdir())
+    # a fresh run into a dir with checkpoints is refused rather than overwriting them
+    assert run_train(parse(*common, "--iterations", "3")) == 2

@@ -1,0 +1,87 @@
+"""The Rerun recording read back from disk: estimate and truth series for every quantity exist,
+are finite and are aligned on the `step` and `sim_time` timelines; events and a blueprint too."""
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun.chunk as rrc
+
+from conftest import hold_pose_policy
+from tumbler_app.app.rerun_log import BATCH_STEPS, RerunLogger
+from tumbler_app.app.simulation import LiveSimulation
+
+STEPS = 3 * BATCH_STEPS + 7          # not a whole number of batches: close() must flush the rest
+PAIRED = [f"/velocity/{a}" for a in "xyz"] + [f"/com_cop/{a}" for a in "xyz"] + ["/theta", "/handle"]
+
+
+def read_columns(path):
+    """entity path -> {column: list}, over the non-static chunks: the component columns, `step`,
+    and `sim_time` in seconds."""
+    out: dict = {}
+    for chunk in rrc.RrdReader(path).store().stream().to_chunks():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        columns = out.setdefault(chunk.entity_path, {})
+        for name in batch.schema.names:
+            column = batch.column(name)
+            if name == "sim_time":
+                values = [ns / 1e9 for ns in column.cast(pa.int64()).to_pylist()]
+            elif name == "step" or ":" in name:
+                values = column.to_pylist()
+            else:
+                continue    # log_time, row ids
+            columns.setdefault(name, []).extend(values)
+    return out
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rerun") / "serve.rrd"
+    sim = LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
+    logger = RerunLogger("file", path)
+    for i in range(STEPS):
+        if i == 5:
+            sim.push([1.0, 0.0], 1.0)
+        if i == 12:
+            sim.set_mode("quad")
+        logger.log_step(sim.step([0.5, 0.0, 0.0]))
+    logger.close()
+    return path
+
+
+def test_estimate_and_truth_series_exist_and_are_finite(recording):
+    columns = read_columns(recording)
+    for quantity in PAIRED:
+        for kind in ("estimate", "truth"):
+            entity = columns[f"{quantity}/{kind}"]
+            values = np.array([v[0] for v in entity["Scalars:scalars"]])
+            assert len(values) == STEPS, (quantity, kind)
+            assert np.isfinite(values).all(), (quantity, kind)
+            assert entity["step"] == list(range(1, STEPS + 1))
+            np.testing.assert_allclose(entity["sim_time"], 0.02 * np.arange(1, STEPS + 1), atol=1e-6)
+
+
+def test_commands_actions_and_joints_are_logged_per_step(recording):
+    columns = read_columns(recording)
+    commands = np.array(columns["/command"]["Scalars:scalars"])
+    assert commands.shape == (STEPS, 3) and np.allclose(commands, [0.5, 0.0, 0.0])
+    for entity in ("/action", "/joint_pos"):
+        values = np.array(columns[entity]["Scalars:scalars"])
+        assert values.shape == (STEPS, 12) and np.isfinite(values).all()
+
+
+def test_pushes_and_mode_switches_are_events(recording):
+    texts = [t[0] for t in read_columns(recording)["/events"]["TextLog:text"]]
+    assert any(t.startswith("[push]") for t in texts)
+    assert any(t.startswith("[mode]") and "quad" in t for t in texts)
+
+
+def test_the_recording_carries_a_blueprint(recording):
+    assert rrc.RrdReader(recording).blueprints()
+
+
+def test_off_logs_nothing(tmp_path):
+    logger = RerunLogger("off", tmp_path / "never.rrd")
+    assert not logger.enabled
+    logger.close()
+    assert not (tmp_path / "never.rrd").exists()

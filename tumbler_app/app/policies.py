@@ -1,0 +1,136 @@
+"""The checkpoints the server can drive with: checkpoints/<mode>.pt and its model card
+checkpoints/<mode>.json, for the modes quad, hind and front.
+
+A mode whose file is missing or broken is not an error here: it is recorded with the reason, and
+the UI disables that mode with a note.  Only the mode the server starts in must load."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+MODES = ("quad", "hind", "front")
+MODE_LABELS = {"quad": "Quad (4 legs)", "hind": "Hind legs", "front": "Front legs"}
+# card sections worth showing in the UI (the rest, e.g. env_cfg or versions, stays in the file)
+CARD_SECTIONS = ("eval", "final")
+
+
+@dataclass
+class ModeCheckpoint:
+    mode: str
+    path: Path
+    policy: object | None = None     # learn.checkpoint.Policy when it loaded
+    card: dict | None = None
+    problem: str | None = None       # why the mode cannot be used
+    card_problem: str | None = None  # why the card could not be read (the policy may still work)
+
+    @property
+    def available(self) -> bool:
+        return self.policy is not None
+
+    @property
+    def card_path(self) -> Path:
+        return self.path.with_suffix(".json")
+
+    def verdict(self) -> str:
+        """One line a user can trust: is this policy trained, and did it pass its bar?  Reads the
+        card the learner writes (iterations; eval.<suite>.passed from `tumbler eval`)."""
+        if not self.available:
+            return f"unavailable: {self.problem}"
+        card = self.card
+        if card is None:
+            return "no model card: training and evaluation status unknown"
+        if card.get("untrained") is True or card.get("iterations") in (0, None):
+            return "UNTRAINED policy (random weights): expect it to fall"
+        trained = f"trained {card['iterations']} iterations"
+        suites = {name: r for name, r in (card.get("eval") or {}).items()
+                  if isinstance(r, dict) and isinstance(r.get("passed"), bool)}
+        if not suites:
+            return f"{trained}; not evaluated yet, so not known to pass its bar"
+        failed = [name for name, r in suites.items() if not r["passed"]]
+        if failed:
+            return f"{trained}; has NOT passed its bar ({', '.join(failed)})"
+        return f"{trained}; passed its bar ({', '.join(suites)})"
+
+
+def missing_message(mode: str, path: Path) -> str:
+    return (f"no checkpoint for mode '{mode}': {path} does not exist. "
+            f"Train one with `tumbler train --mode {mode}` (it writes {path} and its model card "
+            f"{path.with_suffix('.json')}), or point --checkpoints at a folder that has it.")
+
+
+def load_mode(directory: Path, mode: str) -> ModeCheckpoint:
+    from ..learn.checkpoint import CheckpointError, load_policy   # torch: imported only when serving
+
+    entry = ModeCheckpoint(mode, Path(directory) / f"{mode}.pt")
+    if not entry.path.is_file():
+        entry.problem = missing_message(mode, entry.path)
+        return entry
+    try:
+        policy = load_policy(entry.path)
+    except CheckpointError as exc:
+        entry.problem = (f"checkpoint {entry.path} could not be loaded: {exc}. "
+                         f"Replace it, or retrain with `tumbler train --mode {mode}`.")
+        return entry
+    if policy.mode != mode:
+        entry.problem = (f"{entry.path} holds a '{policy.mode}' policy, not '{mode}'; "
+                         f"rename it to {policy.mode}.pt or retrain with `tumbler train --mode {mode}`.")
+        return entry
+    entry.policy = policy
+    entry.card, entry.card_problem = read_card(entry.card_path)
+    return entry
+
+
+def read_card(path: Path) -> tuple[dict | None, str | None]:
+    if not path.is_file():
+        return None, f"no model card at {path}"
+    try:
+        card = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return None, f"model card {path} is unreadable: {exc}"
+    if not isinstance(card, dict):
+        return None, f"model card {path} is not a JSON object"
+    return card, None
+
+
+def load_all(directory: Path) -> dict[str, ModeCheckpoint]:
+    return {mode: load_mode(Path(directory), mode) for mode in MODES}
+
+
+def card_markdown(entry: ModeCheckpoint, max_rows: int = 16) -> str:
+    """A model card as a small markdown table: its top-level figures and the evaluation results,
+    whatever the trainer and the evaluator recorded."""
+    head = f"**{MODE_LABELS[entry.mode]}** (`{entry.path.name}`): {entry.verdict()}"
+    if not entry.available:
+        return head
+    if entry.card_problem:
+        head += f"\n\n_{entry.card_problem}_"
+    rows = _card_rows(entry.card or {})
+    if not rows:
+        return head
+    lines = [head, "", "| card | value |", "|---|---|"]
+    lines += [f"| {k} | {_fmt(v)} |" for k, v in rows[:max_rows]]
+    if len(rows) > max_rows:
+        lines.append(f"| … | {len(rows) - max_rows} more in {entry.card_path.name} |")
+    return "\n".join(lines)
+
+
+def _card_rows(card: dict, prefix: str = "") -> list:
+    rows = []
+    for key, value in card.items():
+        name = f"{prefix}{key}"
+        if _is_scalar(value) and not isinstance(value, str) or key in ("mode", "command", "shipped", "created"):
+            rows.append((name, value))
+        elif isinstance(value, dict) and (prefix or name.startswith(CARD_SECTIONS)):
+            rows += _card_rows(value, f"{name}.")
+    return rows
+
+
+def _is_scalar(value) -> bool:
+    return value is None or isinstance(value, (bool, int, float, str))
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value).replace("|", "/")

@@ -1,0 +1,182 @@
+"""The 3D scene in the browser: the ground, the robot's bodies posed from MjData, the balance
+markers (CoM, CoP, CoM-CoP arrow; truth in blue, estimate in orange) and a camera that follows.
+
+Everything is added to `server.scene`, so every open tab sees the same robot.  The camera
+"follows" by moving the world instead of the cameras: all nodes hang under one /world frame that
+is shifted so the robot stays at the origin.  Each tab keeps the orbit and zoom its user chose;
+only panning is undone (the view stays on the robot), which also cancels viser's own W/A/S/D/Q/E
+camera moves, so those keys can drive the robot."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import viser
+
+from .geometry import geom_rgba, heightfield_mesh, robot_meshes
+
+TRUTH_RGB = (30, 120, 255)
+ESTIMATE_RGB = (255, 140, 0)
+VELOCITY_ARROW_SECONDS = 0.5     # a velocity arrow is the distance travelled in half a second
+FOCUS = np.array([0.0, 0.0, 0.3])            # where every camera looks: the (shifted) robot
+CAMERA_OFFSET = np.array([0.9, -1.3, 0.45])   # initial view: from the front right, a little above
+PAN_TOLERANCE_M = 0.01
+
+
+@dataclass
+class BalanceMarkers:
+    """World-frame quantities drawn over the robot.  The CoP exists only while a foot carries
+    load; estimates are NaN for a policy without an estimator."""
+    has_cop: bool
+    com: np.ndarray
+    cop: np.ndarray
+    com_cop_true: np.ndarray
+    com_cop_estimate: np.ndarray
+    velocity_true: np.ndarray
+    velocity_estimate: np.ndarray
+
+
+def _finite(*arrays: np.ndarray) -> bool:
+    return all(np.all(np.isfinite(a)) for a in arrays)
+
+
+class RobotScene:
+    """Owns the scene nodes for one MjModel; `rebuild` swaps them when the terrain changes."""
+
+    def __init__(self, server: viser.ViserServer, model: mujoco.MjModel, see_through: bool = True):
+        self.server = server
+        self.show_velocity = True
+        self.follow = True
+        self._see_through = see_through
+        self._groups: list = []
+        self._body_frames: dict[int, viser.FrameHandle] = {}
+        self._meshes: list = []
+        server.scene.set_up_direction("+z")
+        server.initial_camera.look_at = FOCUS
+        server.initial_camera.position = FOCUS + CAMERA_OFFSET
+        self._world = server.scene.add_frame("/world", show_axes=False)
+        server.on_client_connect(self._watch_camera)
+        self.rebuild(model)
+
+    async def _watch_camera(self, client: viser.ClientHandle) -> None:
+        async def recentre(camera: viser.CameraHandle) -> None:
+            # Runs on viser's event loop for each camera report of this tab: translate the camera
+            # (and its look-at point) back so it looks at the robot again; orbit and zoom stay.
+            if self.follow:
+                drift = camera.look_at - FOCUS
+                if np.linalg.norm(drift) > PAN_TOLERANCE_M:
+                    camera.position = camera.position - drift
+        client.camera.on_update(recentre)
+
+    # --- building -------------------------------------------------------------------------
+    def rebuild(self, model: mujoco.MjModel) -> None:
+        # removing a group removes everything under it
+        for group in self._groups:
+            group.remove()
+        self._groups = [self.server.scene.add_frame(f"/world/{g}", show_axes=False)
+                       for g in ("ground", "robot", "markers")]
+        self._body_frames, self._meshes = {}, []
+        self._add_ground(model)
+        self._add_robot(model)
+        self._add_markers()
+
+    def _add_ground(self, model: mujoco.MjModel) -> None:
+        scene = self.server.scene
+        for g in range(model.ngeom):
+            if model.geom_bodyid[g] != 0:
+                continue
+            rgb = tuple(int(c * 255) for c in geom_rgba(model, g)[:3])
+            pos, wxyz = model.geom_pos[g], model.geom_quat[g]
+            kind = model.geom_type[g]
+            if kind == mujoco.mjtGeom.mjGEOM_PLANE:
+                # a soft ground is told apart by its sandy tint (its contact solref is softer)
+                if model.geom_solref[g, 0] > 0.03:
+                    rgb = (196, 170, 120)
+                scene.add_grid(
+                    f"/world/ground/plane{g}", width=60.0, height=60.0, plane_color=rgb, plane_opacity=1.0,
+                    cell_color=(120, 130, 120), section_color=(80, 90, 80), cell_size=0.5, section_size=2.0,
+                    wxyz=wxyz, position=pos + np.array([0.0, 0.0, -0.001]), shadow_opacity=0.3)
+            elif kind == mujoco.mjtGeom.mjGEOM_HFIELD:
+                vertices, faces = heightfield_mesh(model, int(model.geom_dataid[g]))
+                scene.add_mesh_simple(
+                    f"/world/ground/hfield{g}", vertices, faces, color=rgb, flat_shading=True,
+                    wxyz=wxyz, position=pos, receive_shadow=True, cast_shadow=False)
+
+    def _add_robot(self, model: mujoco.MjModel) -> None:
+        scene = self.server.scene
+        for body in range(1, model.nbody):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or f"body{body}"
+            frame = scene.add_frame(f"/world/robot/{name}", show_axes=False)
+            self._body_frames[body] = frame
+        for mesh in robot_meshes(model):
+            parent = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, mesh.body_id) or f"body{mesh.body_id}"
+            handle = scene.add_mesh_simple(
+                f"/world/robot/{parent}/{mesh.name}", mesh.vertices, mesh.faces, color=mesh.rgb,
+                opacity=self._opacity(mesh.opacity), position=mesh.pos, wxyz=mesh.wxyz)
+            self._meshes.append((handle, mesh.opacity))
+
+    def _add_markers(self) -> None:
+        scene = self.server.scene
+        self._com = scene.add_icosphere("/world/markers/com_true", radius=0.025, color=TRUTH_RGB)
+        self._com_estimate = scene.add_icosphere("/world/markers/com_estimate", radius=0.018, color=ESTIMATE_RGB)
+        self._cop = scene.add_cylinder("/world/markers/cop_true", radius=0.03, height=0.006, color=TRUTH_RGB)
+        zero = np.zeros((2, 2, 3), dtype=np.float32)
+        self._com_cop_arrows = scene.add_arrows(
+            "/world/markers/com_cop", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
+            shaft_radius=0.007, head_radius=0.018, head_length=0.04)
+        self._velocity_arrows = scene.add_arrows(
+            "/world/markers/velocity", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
+            shaft_radius=0.004, head_radius=0.012, head_length=0.03)
+
+    def _opacity(self, base: float) -> float | None:
+        # See-through bodies keep the CoM marker inside the trunk visible.
+        value = base * (0.55 if self._see_through else 1.0)
+        return None if value >= 1.0 else value
+
+    def set_see_through(self, on: bool) -> None:
+        self._see_through = on
+        for handle, base in self._meshes:
+            handle.opacity = self._opacity(base)
+
+    # --- per frame ------------------------------------------------------------------------
+    def update(self, data: mujoco.MjData, markers: BalanceMarkers | None) -> None:
+        """Pose every body and marker; call inside `server.atomic()` so a frame lands whole."""
+        for body, frame in self._body_frames.items():
+            frame.position = data.xpos[body]
+            frame.wxyz = data.xquat[body]
+        if markers is not None:
+            self._update_markers(markers)
+
+    def _update_markers(self, m: BalanceMarkers) -> None:
+        self._com.visible = _finite(m.com)
+        if self._com.visible:
+            self._com.position = m.com
+        has_cop = m.has_cop and _finite(m.cop, m.com_cop_true)
+        self._cop.visible = has_cop
+        self._com_cop_arrows.visible = has_cop
+        self._com_estimate.visible = has_cop and _finite(m.com_cop_estimate)
+        if has_cop:
+            self._cop.position = m.cop
+            self._set_pair(self._com_cop_arrows, m.cop, m.com_cop_true, m.com_cop_estimate)
+            if self._com_estimate.visible:
+                self._com_estimate.position = m.cop + m.com_cop_estimate
+        show_velocity = self.show_velocity and _finite(m.com, m.velocity_true)
+        self._velocity_arrows.visible = show_velocity
+        if show_velocity:
+            s = VELOCITY_ARROW_SECONDS
+            self._set_pair(self._velocity_arrows, m.com, s * m.velocity_true, s * m.velocity_estimate)
+
+    @staticmethod
+    def _set_pair(arrows, start: np.ndarray, truth: np.ndarray, estimate: np.ndarray) -> None:
+        """Truth and estimate arrows from one point; the truth alone when there is no estimate."""
+        pairs = [[start, start + truth]] + ([[start, start + estimate]] if _finite(estimate) else [])
+        if len(pairs) != len(arrows.points):   # colours go out only when the arrow count changes
+            arrows.colors = np.array([TRUTH_RGB, ESTIMATE_RGB][:len(pairs)], dtype=np.uint8)
+        arrows.points = np.array(pairs, dtype=np.float32)
+
+    def center_on(self, robot_xy: np.ndarray, ground_z: float) -> None:
+        """Shift the world so the robot stays at the origin of every tab's view (see module doc);
+        the ground height, not the trunk's, so rearing up does not bob the view."""
+        if self.follow:
+            self._world.position = (-float(robot_xy[0]), -float(robot_xy[1]), -float(ground_z))

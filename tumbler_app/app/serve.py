@@ -1,0 +1,119 @@
+"""`tumbler serve`: drive the simulated Go1 from a browser.
+
+    tumbler serve                         # http://127.0.0.1:8080, checkpoints/, hind legs, plane
+    tumbler serve --host 0.0.0.0          # reachable from other machines (only when asked)
+    tumbler serve --rerun serve           # also stream to a Rerun viewer on 127.0.0.1:9876
+
+Every problem a user can fix (missing or broken checkpoint, port in use, unwritable .rrd path)
+ends with one message saying what to do and exit status 2."""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from ..robot.terrain import TERRAINS
+from .preflight import PreflightError, check_port_free, check_writable_file
+
+MODES = ("quad", "hind", "front")   # the order the UI lists them (policies.MODES)
+EXIT_USAGE = 2
+log = logging.getLogger("tumbler.serve")
+
+
+def add_serve_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="interface to listen on (default 127.0.0.1; 0.0.0.0 for all interfaces)")
+    parser.add_argument("--port", type=int, default=8080, help="HTTP/websocket port (default 8080)")
+    parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"),
+                        help="folder with <mode>.pt and <mode>.json model cards (default checkpoints/)")
+    parser.add_argument("--mode", choices=MODES, default="hind", help="mode to start in (default hind)")
+    parser.add_argument("--terrain", choices=TERRAINS, default="plane", help="ground to start on (default plane)")
+    parser.add_argument("--rerun", choices=("file", "serve", "off"), default="file",
+                        help="file: log every control step to --rrd; serve: the file plus a live gRPC stream "
+                             "on 127.0.0.1:--rerun-port for a Rerun viewer; off: no logging (default file)")
+    parser.add_argument("--rrd", type=Path, default=Path("runs/serve.rrd"), help="Rerun file (default runs/serve.rrd)")
+    parser.add_argument("--rerun-port", type=int, default=9876, help="gRPC port for --rerun serve (default 9876)")
+    parser.add_argument("--max-seconds", type=float, default=None,
+                        help="stop after this many seconds of wall-clock time (tests, screenshots)")
+
+
+def _fail(message: str) -> int:
+    print(f"tumbler serve: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _load_checkpoints(directory: Path, mode: str):
+    from .policies import load_all
+
+    if not directory.is_dir():
+        raise PreflightError(f"checkpoint folder {directory} does not exist. Train a policy with "
+                             f"`tumbler train --mode {mode}` (it writes {directory / (mode + '.pt')}), or "
+                             f"point --checkpoints at the folder that holds the .pt files.")
+    entries = load_all(directory)
+    if not entries[mode].available:
+        raise PreflightError(entries[mode].problem)
+    for other, entry in entries.items():
+        if not entry.available:
+            log.warning("mode %s disabled: %s", other, entry.problem)
+        else:
+            log.info("mode %s: %s (%s)", other, entry.path, entry.verdict())
+    return entries
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    try:
+        if args.port != 0:
+            check_port_free(args.host, args.port, "the web UI")
+        if args.rerun != "off":
+            check_writable_file(args.rrd, "the Rerun recording")
+        if args.rerun == "serve":
+            check_port_free("127.0.0.1", args.rerun_port, "the Rerun gRPC server")
+        if args.max_seconds is not None and not args.max_seconds > 0:
+            raise PreflightError(f"--max-seconds must be positive, got {args.max_seconds}")
+        checkpoints = _load_checkpoints(args.checkpoints, args.mode)
+    except PreflightError as exc:
+        return _fail(str(exc))
+
+    import torch
+
+    from .app import PortInUse, TumblerApp   # viser, mujoco: only once the input is known good
+    from .rerun_log import RerunLogger
+
+    # One policy call per 20 ms on a batch of one: extra intra-op threads only fight the
+    # physics, the web server and (often) a training run for the same cores.
+    torch.set_num_threads(1)
+
+    try:
+        rerun = RerunLogger(args.rerun, args.rrd, grpc_port=args.rerun_port)
+    except Exception as exc:  # noqa: BLE001 - rerun reports sink problems as assorted errors
+        return _fail(f"cannot start Rerun logging ({args.rerun}, {args.rrd}): {exc}")
+    try:
+        app = TumblerApp(checkpoints, args.mode, args.terrain, host=args.host, port=args.port, rerun=rerun)
+    except PortInUse as exc:
+        rerun.close()
+        return _fail(f"{exc}; choose another --port")
+    _announce(app, args, rerun)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: app.stop())   # `docker stop` ends the loop cleanly
+    try:
+        app.run(max_seconds=args.max_seconds)
+    except KeyboardInterrupt:
+        print("stopping", file=sys.stderr)
+    finally:
+        app.close()
+    return 0
+
+
+def _announce(app, args, rerun) -> None:
+    print(f"TumblerNet teleop: open {app.url} in a browser", flush=True)
+    if args.host in ("0.0.0.0", "::"):
+        print(f"  listening on all interfaces, port {app.server.get_port()}", flush=True)
+    if rerun.enabled:
+        print(f"  Rerun recording: {rerun.rrd_path}", flush=True)
+    if rerun.viewer_url:
+        print(f"  Rerun live stream: `rerun {rerun.viewer_url}` opens a viewer on it", flush=True)

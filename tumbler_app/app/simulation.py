@@ -1,0 +1,228 @@
+"""The live simulation behind the app: one Go1 in MuJoCo at the training rate (5 ms physics steps,
+4 per 20 ms control step), driven by the project's shared Controller.
+
+Single-threaded on purpose: only the loop thread calls into this class (the UI posts requests
+through the Inbox), so MjData never sees two writers.  Every control step returns a StepReport
+that the scene, the readouts and the Rerun logger all read, so they always agree."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from .. import balance, control
+from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
+from ..sim.env import CONTROL_DT, MAX_QVEL
+from ..sim.modes import get_mode, heading_yaw
+from ..sim.observations import COMMAND_SCALE, OBS_DIM
+from .scene import BalanceMarkers
+
+# Trained command ranges (sim/env.py EnvConfig.command_range): vx, vy m/s, yaw rate rad/s.
+COMMAND_LOW = np.array([-1.0, -1.0, -1.0])
+COMMAND_HIGH = np.array([1.0, 1.0, 1.0])
+PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
+QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
+
+
+def clamp_command(command) -> np.ndarray:
+    """Commands from the UI, clamped to the trained ranges; NaN becomes 0."""
+    c = np.nan_to_num(np.asarray(command, dtype=float).reshape(3), nan=0.0)
+    return np.clip(c, COMMAND_LOW, COMMAND_HIGH)
+
+
+@dataclass
+class Event:
+    """Something a person should see happen: push, mode, fall, recovery, reset, unstable, terrain."""
+    kind: str
+    text: str
+    step: int
+    sim_time: float
+    data: dict = field(default_factory=dict)
+
+
+@dataclass
+class StepReport:
+    """One control step: what the controller got and did, what it estimated, what was true."""
+    step: int
+    sim_time: float                 # simulated seconds since the server started (monotonic)
+    mode: str
+    command: np.ndarray             # (3) vx, vy (m/s), yaw rate (rad/s), heading frame
+    controller_command: np.ndarray  # (3) the command as read back from the policy's observation
+    action: np.ndarray              # (12)
+    joint_pos: np.ndarray           # (12) rad
+    velocity_estimate: np.ndarray   # (3) base frame, m/s
+    velocity_true: np.ndarray       # (3) base frame, m/s
+    com_cop_estimate: np.ndarray    # (3) base frame, m
+    com_cop_true: np.ndarray        # (3) base frame, m
+    theta_estimate: float           # rad, from the estimated CoM-CoP vector
+    theta_true: float
+    handle_estimate: float          # m
+    handle_true: float
+    upright: bool
+    fallen: bool
+    on_four_feet: bool              # all feet loaded and the trunk clear of the ground
+    markers: BalanceMarkers
+    events: list
+
+
+class LiveSimulation:
+    def __init__(self, policies: dict, mode: str, terrain: str):
+        if mode not in policies:
+            raise ValueError(f"no policy for mode {mode!r}")
+        self.policies = policies
+        self.mode = mode
+        self.step_count = 0
+        self.sim_time = 0.0
+        self.model_version = 0          # bumps when the terrain (hence the MjModel) changes
+        self._events: list[Event] = []
+        self._build(terrain)
+        self.reset("start")
+
+    # --- requests (run on the loop thread, between steps) ---------------------------------
+    def reset(self, reason: str = "reset") -> None:
+        """Put the robot back at the origin in the authors' quadruped reset; a bipedal policy
+        rears up from there."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[2] = float(self.ground(0.0, 0.0)) + QUAD_RESET_HEIGHT
+        d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        d.qpos[self.index.qpos_adr] = names.DEFAULT_POSE
+        d.ctrl[self.index.actuator_ids] = names.DEFAULT_POSE
+        mujoco.mj_forward(m, d)
+        self.controller.reset()
+        self._warnings_seen = self._bad_state_warnings()
+        self._fallen = None      # unknown until the first step measures it
+        self._fell = False
+        self._emit("reset", f"reset ({reason})", reason=reason)
+
+    def set_mode(self, mode: str) -> None:
+        """Swap the policy live: the robot keeps its state and transitions."""
+        if mode not in self.policies:
+            raise ValueError(f"mode {mode!r} has no checkpoint")
+        if mode == self.mode:
+            return
+        previous, self.mode = self.mode, mode
+        self.controller.set_policy(self.policies[mode])
+        # "upright" means another body axis in the new mode: a transition is not a fall
+        self._fallen, self._fell = None, False
+        self._emit("mode", f"mode {previous} -> {mode}", previous=previous, mode=mode)
+
+    def set_terrain(self, terrain: str) -> None:
+        if terrain == self.terrain:
+            return
+        self._build(terrain)
+        self.reset(f"terrain {terrain}")
+        self._emit("terrain", f"terrain {terrain}", terrain=terrain)
+
+    def push(self, direction_heading_xy, magnitude: float) -> None:
+        """Velocity kick (m/s) along a direction given in the robot's heading frame (x forward,
+        y left), so "push forward" means the same in every mode."""
+        direction = np.asarray(direction_heading_xy, dtype=float).reshape(2)
+        norm = np.linalg.norm(direction)
+        if not np.isfinite(norm) or norm < 1e-9:
+            raise ValueError("push direction must be a non-zero finite vector")
+        magnitude = float(np.clip(np.nan_to_num(magnitude), 0.0, PUSH_MAX))
+        yaw = self.heading_yaw()
+        c, s = np.cos(yaw), np.sin(yaw)
+        world = np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]]) / norm
+        before = self.data.qvel[:2].copy()     # the free joint's linear velocity comes first
+        control.push(self.data, world, magnitude)
+        after = self.data.qvel[:2].copy()
+        self._emit("push", f"push {magnitude:.1f} m/s towards ({world[0]:+.2f}, {world[1]:+.2f})",
+                   direction_world=world.tolist(), magnitude=magnitude,
+                   velocity_before=before.tolist(), velocity_after=after.tolist())
+
+    # --- one control step -----------------------------------------------------------------
+    def step(self, command) -> StepReport:
+        command = clamp_command(command)
+        m, d = self.model, self.data
+        # Truth is measured on the state the controller observes, so estimate and truth line up.
+        truth = control.measure_truth(m, d, self.mode)
+        out = self.controller.step(d, command)
+        rot = self.base_rotation()
+        joint_pos = d.qpos[self.index.qpos_adr].copy()
+        mujoco.mj_step(m, d, self.controller.substeps)
+        self.step_count += 1
+        self.sim_time += CONTROL_DT
+        self._track_falls(truth)
+        if self._unstable():
+            self._emit("unstable", "simulation went unstable (NaN or huge velocity): robot reset")
+            self.reset("unstable")
+        return self._report(command, out, truth, rot, joint_pos)
+
+    # --- internals ------------------------------------------------------------------------
+    def _build(self, terrain: str) -> None:
+        spec = parse_terrain(terrain)
+        self.terrain = terrain
+        self.model = build_model(spec)
+        self.data = mujoco.MjData(self.model)
+        self.ground = GroundHeight(spec, self.model)
+        self.index = RobotIndex.of(self.model)
+        self.trunk_id = self.index.body_ids[names.TRUNK]
+        self.controller = control.Controller(self.model, self.policies[self.mode])
+        self.model_version += 1
+
+    def base_rotation(self) -> np.ndarray:
+        return self.data.xmat[self.trunk_id].reshape(3, 3).copy()
+
+    def heading_yaw(self) -> float:
+        """Yaw of the mode's heading frame.  While a bipedal mode's robot is still on four legs
+        its forward axis points at the ground; then the nose gives the heading, which is where
+        the forward axis will point once the robot has reared up."""
+        rot = self.base_rotation()[None]
+        candidates = (get_mode(self.mode), get_mode("quad"))
+        forward = [np.linalg.norm((rot[0] @ np.asarray(m.forward_axis))[:2]) for m in candidates]
+        return float(heading_yaw(rot, candidates[int(np.argmax(forward))])[0])
+
+    def _bad_state_warnings(self) -> int:
+        w = self.data.warning
+        return sum(int(w[k].number) for k in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                               mujoco.mjtWarning.mjWARN_BADQACC))
+
+    def _unstable(self) -> bool:
+        d = self.data
+        if self._bad_state_warnings() > self._warnings_seen:
+            return True   # MuJoCo has already reset the state itself; put the robot back properly
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            return True
+        return bool(np.abs(d.qvel).max() > MAX_QVEL)
+
+    def _track_falls(self, truth) -> None:
+        """A fall is the step the robot goes from standing to fallen; a recovery is the step it
+        is upright again after a fall (a bipedal start on four legs is neither)."""
+        fallen = bool(truth.fallen)
+        if self._fallen is False and fallen:
+            self._fell = True
+            self._emit("fall", "fell")
+        elif self._fell and truth.upright:
+            self._fell = False
+            self._emit("recovery", "recovered")
+        self._fallen = fallen
+
+    def _emit(self, kind: str, text: str, **data) -> None:
+        self._events.append(Event(kind, text, self.step_count, self.sim_time, data))
+
+    def take_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def _report(self, command, out, truth, rot, joint_pos) -> StepReport:
+        v_est = np.asarray(out.estimate_velocity, dtype=float)
+        c_est = np.asarray(out.estimate_com_cop, dtype=float)
+        c_est_world = rot @ c_est
+        # o_t, or a history whose newest frame comes last: the command sits at o_t[6:9], scaled
+        newest = np.asarray(out.obs, dtype=float).reshape(-1)[-OBS_DIM:]
+        markers = BalanceMarkers(
+            has_cop=bool(np.any(truth.feet_contact)), com=np.asarray(truth.com, float), cop=np.asarray(truth.cop, float),
+            com_cop_true=np.asarray(truth.com_cop_world, float), com_cop_estimate=c_est_world,
+            velocity_true=rot @ np.asarray(truth.body_velocity, float), velocity_estimate=rot @ v_est)
+        return StepReport(
+            step=self.step_count, sim_time=self.sim_time, mode=self.mode, command=command,
+            controller_command=newest[6:9] / COMMAND_SCALE, action=np.asarray(out.action, float).copy(),
+            joint_pos=joint_pos, velocity_estimate=v_est, velocity_true=np.asarray(truth.body_velocity, float),
+            com_cop_estimate=c_est, com_cop_true=np.asarray(truth.com_cop_base, float),
+            theta_estimate=float(balance.vhip_angle(c_est_world)), theta_true=float(truth.theta),
+            handle_estimate=float(balance.cart_table_handle(c_est_world)), handle_true=float(truth.handle),
+            upright=bool(truth.upright), fallen=bool(truth.fallen),
+            on_four_feet=bool(np.all(truth.feet_contact) and not truth.trunk_contact), markers=markers, events=self.take_events())
