@@ -10,6 +10,7 @@ The actor state is the TumblerActorModel's: estimator.*, mlp.*, distribution.std
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pickle
@@ -25,6 +26,9 @@ from tumbler_app.sim.observations import ESTIMATE_DIM, HISTORY_DIM, OBS_DIM
 FORMAT = "tumbler-policy"
 VERSION = 1
 MODES = ("hind", "front", "quad")
+# Up to this many rows the policy runs on one thread: a thread pool's barrier costs more than the
+# few microseconds of math, and on a busy machine a descheduled worker stalls a 50 Hz loop for ms.
+SINGLE_THREAD_ROWS = 16
 TRAINING_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
 _LINEAR_WEIGHT = re.compile(r"^(estimator|mlp)\.(\d+)\.weight$")
 
@@ -185,6 +189,18 @@ def load_policy(path: str | os.PathLike) -> "Policy":
     return Policy(build_net(state, meta, path), meta, path)
 
 
+@contextlib.contextmanager
+def _single_thread():
+    threads = torch.get_num_threads()
+    if threads != 1:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if threads != 1:
+            torch.set_num_threads(threads)
+
+
 def _as_batch(array: np.ndarray, width: int, name: str) -> np.ndarray:
     array = np.asarray(array, dtype=np.float32)
     if array.ndim != 2 or array.shape[1] != width:
@@ -210,7 +226,8 @@ class Policy:
         policy without an estimator (vanilla ablation)."""
         obs = _as_batch(obs, OBS_DIM, "obs")
         history = _as_batch(history, HISTORY_DIM, "history")
-        with torch.inference_mode():
+        small = obs.shape[0] <= SINGLE_THREAD_ROWS
+        with torch.inference_mode(), (_single_thread() if small else contextlib.nullcontext()):
             actions, estimate = self.net(torch.from_numpy(obs), torch.from_numpy(history))
         return actions.numpy(), estimate.numpy()
 

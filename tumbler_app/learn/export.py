@@ -64,8 +64,8 @@ def export_onnx(policy: Policy, path: Path) -> Path:
     batch = torch.export.Dim("batch")
     with _quiet(), torch.no_grad():
         program = torch.onnx.export(policy.net, _example_inputs(), None, input_names=INPUT_NAMES,
-                                    output_names=OUTPUT_NAMES, dynamic_shapes={"obs": {0: batch}, "history": {0: batch}},
-                                    dynamo=True, verbose=False)
+                                    output_names=OUTPUT_NAMES, dynamo=True, verbose=False,
+                                    dynamic_shapes={"obs": {0: batch}, "history": {0: batch}})
     program.save(str(path))
     model = onnx.load(str(path))
     for key, value in {"mode": policy.mode, "ablation": policy.ablation,

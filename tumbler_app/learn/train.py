@@ -37,7 +37,8 @@ class UsageError(Exception):
 
 
 def add_train_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--mode", choices=MODES, default=None, help="hind / front leg bipedal or quadruped (default hind)")
+    parser.add_argument("--mode", choices=MODES, default=None,
+                        help="hind / front leg bipedal or quadruped (default hind)")
     parser.add_argument("--num-envs", type=int, default=None, help="parallel environments (default 1024)")
     parser.add_argument("--iterations", type=int, default=None,
                         help="total PPO iterations of the run, 24 steps x num-envs each (default 1500)")
