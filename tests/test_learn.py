@@ -259,6 +259,7 @@ def test_pickled_code_is_never_run(tmp_path):
 
 # ---------------------------------------------------------------- export
 
+@pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
 def test_export_reproduces_torch(tmp_path):
     from tumbler_app.learn.export import export_policy
     for ablation in ("none", "vanilla"):

@@ -90,7 +90,8 @@ def verify_exports(policy: Policy, torchscript_path: Path, onnx_path: Path, batc
     history = rng.normal(size=(batch, HISTORY_DIM)).astype(np.float32)
     action, estimate = policy(obs, history)
 
-    scripted = torch.jit.load(str(torchscript_path))
+    with _quiet():
+        scripted = torch.jit.load(str(torchscript_path))
     with torch.no_grad():
         ts_action, ts_estimate = (t.numpy() for t in scripted(torch.from_numpy(obs), torch.from_numpy(history)))
     onnx_action, onnx_estimate = ReferenceEvaluator(str(onnx_path)).run(None, {"obs": obs, "history": history})
