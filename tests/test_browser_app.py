@@ -77,12 +77,13 @@ def test_slider_key_and_push_reach_the_simulation(running_app, chromium, tmp_pat
     wait_until(lambda: app.last_report.step > push.step, 30, "a control step after the push")
     page.get_by_text("push 1.0 m/s").first.wait_for(timeout=30_000)   # and the event log says so
 
-    # the page, as a user sees it
+    assert not page.errors and not other.errors, page.errors + other.errors
+    # the page, as a user sees it (one tab: software WebGL for two starves the simulation)
+    other.close()
     page.get_by_role("tab", name="Velocity").click()
-    page.wait_for_timeout(2500)
+    page.wait_for_timeout(4000)
     for close in page.locator(".mantine-Notification-closeButton").all():
         close.click()
     shot = SCREENSHOT if os.environ.get("TUMBLER_UPDATE_SCREENSHOT") == "1" else tmp_path / "ui.png"
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 10_000
-    assert not page.errors and not other.errors, page.errors + other.errors

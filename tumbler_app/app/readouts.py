@@ -67,6 +67,7 @@ def _num(x: float, fmt: str = "+.2f") -> str:
 class Readouts:
     def __init__(self, server: viser.ViserServer, history_s: float = 8.0, steps_per_s: float = 50.0):
         self.server = server
+        self.history_s = history_s
         self._rows: collections.deque = collections.deque(maxlen=int(history_s * steps_per_s))
         self._events: collections.deque = collections.deque(maxlen=8)
         self.last: StepReport | None = None
@@ -86,14 +87,17 @@ class Readouts:
         panel.dock_left()
         panel.set_width(360)
 
-    @staticmethod
-    def _add_chart(gui, title: str) -> viser.GuiUplotHandle:
+    def _add_chart(self, gui, title: str) -> viser.GuiUplotHandle:
+        # x is "seconds ago" on a fixed range: a scrolling window that no client-side zoom
+        # bookkeeping can shift away from the data
         empty = np.zeros(2)
-        series = ({"label": "t (s)"},
+        series = ({"label": "s ago"},
                   {"label": "estimate", "stroke": ESTIMATE_HEX, "width": 2},
                   {"label": "truth", "stroke": TRUTH_HEX, "width": 2})
         return gui.add_uplot((empty, empty, empty), series, title=title, height=150,
-                             scales={"x": {"time": False}}, legend={"show": True, "live": False})
+                             scales={"x": {"time": False, "auto": False, "range": (-self.history_s, 0.0)}},
+                             axes=({}, {"size": 58}),   # room for labels like -0.005
+                             legend={"show": True, "live": False})
 
     # --- per step -------------------------------------------------------------------------
     def record(self, report: StepReport) -> None:
@@ -117,7 +121,7 @@ class Readouts:
                 f"- {e.sim_time:7.2f} s · {e.text}" for e in reversed(self._events))
         if len(self._rows) >= 2:
             table = np.array(self._rows)
-            t = table[:, 0]
+            t = table[:, 0] - table[-1, 0]
             for i, chart in enumerate(self.charts):
                 chart.data = (t, table[:, 1 + 2 * i], table[:, 2 + 2 * i])
 

@@ -8,6 +8,7 @@ only panning is undone (the view stays on the robot), which also cancels viser's
 camera moves, so those keys can drive the robot."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -22,6 +23,9 @@ VELOCITY_ARROW_SECONDS = 0.5     # a velocity arrow is the distance travelled in
 FOCUS = np.array([0.0, 0.0, 0.3])            # where every camera looks: the (shifted) robot
 CAMERA_OFFSET = np.array([0.9, -1.3, 0.45])   # initial view: from the front right, a little above
 PAN_TOLERANCE_M = 0.01
+# A new tab reports its default camera before it applies the initial view; recentring on those
+# first reports would put the default view back, so each tab gets this long to settle.
+CAMERA_SETTLE_S = 1.5
 
 
 @dataclass
@@ -60,10 +64,12 @@ class RobotScene:
         self.rebuild(model)
 
     async def _watch_camera(self, client: viser.ClientHandle) -> None:
+        settled_at = time.monotonic() + CAMERA_SETTLE_S
+
         async def recentre(camera: viser.CameraHandle) -> None:
             # Runs on viser's event loop for each camera report of this tab: translate the camera
             # (and its look-at point) back so it looks at the robot again; orbit and zoom stay.
-            if self.follow:
+            if self.follow and time.monotonic() > settled_at:
                 drift = camera.look_at - FOCUS
                 if np.linalg.norm(drift) > PAN_TOLERANCE_M:
                     camera.position = camera.position - drift
