@@ -47,6 +47,12 @@ def _free_joint_of(model: mujoco.MjModel, body: int) -> int:
     raise ValueError("the robot has no free joint: the controller needs a floating base")
 
 
+def base_free_joint(model: mujoco.MjModel) -> int:
+    """The free joint of the body that carries the Unitree-named legs."""
+    root = model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, names.JOINTS[0])]
+    return _free_joint_of(model, model.body_parentid[root])
+
+
 class Controller:
     """Turns MjData into actuator commands with a loaded policy (see module docstring).
 
@@ -61,8 +67,7 @@ class Controller:
         self.model = model
         self.policy = policy
         self.index = RobotIndex.of(model)
-        root = model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, names.JOINTS[0])]
-        free = _free_joint_of(model, model.body_parentid[root])
+        free = base_free_joint(model)
         self.base_body = model.jnt_bodyid[free]
         self.base_qpos = model.jnt_qposadr[free]
         self.base_qvel = model.jnt_dofadr[free]
@@ -156,8 +161,7 @@ class TruthProbe:
 
     def __init__(self, model: mujoco.MjModel):
         self.model = model
-        root = model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, names.JOINTS[0])]
-        free = _free_joint_of(model, model.body_parentid[root])
+        free = base_free_joint(model)
         self.base_body = model.jnt_bodyid[free]
         self.base_qvel = model.jnt_dofadr[free]
         body_of = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b): b for b in
@@ -231,8 +235,7 @@ def push(data: mujoco.MjData, direction_xy, magnitude: float) -> np.ndarray:
     if norm < 1e-9:
         raise ValueError("push direction must be non-zero")
     model = data.model
-    root = model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, names.JOINTS[0])]
-    free = _free_joint_of(model, model.body_parentid[root])
+    free = base_free_joint(model)
     kick = magnitude * d / norm
     data.qvel[model.jnt_dofadr[free]: model.jnt_dofadr[free] + 2] += kick
     return kick
