@@ -79,11 +79,14 @@ class RunningApp:
 
 @pytest.fixture
 def running_app(untrained_checkpoints, port, tmp_path):
+    """The app on the untrained checkpoints, or on TUMBLER_TEST_CHECKPOINTS (e.g. checkpoints/,
+    for a screenshot of trained policies)."""
     from tumbler_app.app.app import TumblerApp
     from tumbler_app.app.policies import load_all
     from tumbler_app.app.rerun_log import RerunLogger
 
-    app = TumblerApp(load_all(untrained_checkpoints), "hind", "plane", host="127.0.0.1", port=port,
+    directory = Path(os.environ.get("TUMBLER_TEST_CHECKPOINTS") or untrained_checkpoints)
+    app = TumblerApp(load_all(directory), "hind", "plane", host="127.0.0.1", port=port,
                      rerun=RerunLogger("file", tmp_path / "browser.rrd"))
     with RunningApp(app) as live:
         yield live

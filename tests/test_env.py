@@ -181,3 +181,51 @@ def test_kneeling_on_the_shins_terminates():
         _, _, d, ex = env.step(torch.as_tensor(np.tile(target, (16, 1))))
         ended |= d & ~ex["time_outs"]
     assert ended.all()
+
+
+def test_slope_resets_start_square_to_the_surface():
+    """On a 20 deg slope the quadruped reset is tilted with the ground: right after the reset the
+    four feet are the same height above the surface (a level start put the uphill feet ~1 cm
+    into it), and the robot then stands with no foot below the ground."""
+    def feet_above_ground(terrain):
+        env = make(mode="quad", terrain=terrain, randomize=False, pushes=False, noise=False,
+                   reset_shares=(1.0, 0.0, 0.0))
+        return env, env._measure()
+
+    # the same seed draws the same joint poses (+-10%) and yaws on both terrains
+    _, flat = feet_above_ground("plane")
+    env, q = feet_above_ground("slope20")
+    np.testing.assert_allclose(q["feet_height"], flat["feet_height"], atol=0.005)
+    assert (q["feet_height"] > -0.005).all()
+    # body z along the slope normal (cos 20 deg with world z)
+    np.testing.assert_allclose(q["rot"][:, 2, 2], np.cos(np.deg2rad(20)), atol=0.03)
+    for _ in range(25):
+        env.step(torch.zeros(16, 12))
+    q = env._measure()
+    assert not q["trunk_contact"].any() and (q["feet_height"] > -0.01).all()
+
+
+def test_lifted_foot_down_after_standing_ends_a_bipedal_episode():
+    """Hind mode: an agent that stood on its hind legs and then puts a front foot down is done;
+    the same touch before it ever stood is not, and the flag switches the rule off."""
+    for flag in (True, False):
+        env = make(mode="hind", reset_shares=(0.0, 1.0, 0.0), pushes=False, randomize=False, noise=False,
+                   terminate_on_lifted_contact=flag)
+        env.step(torch.zeros(16, 12))
+        assert env.has_stood.all() == flag or not flag
+        # lay every robot flat on four legs: the front feet touch down
+        env.physics.state[:, env.base_qpos[3:7]] = [1.0, 0.0, 0.0, 0.0]
+        env.physics.state[:, env.base_qpos[2]] = 0.32
+        env.physics.state[:, env.qadr] = env.q_default
+        ended = torch.zeros(16, dtype=torch.bool)
+        for _ in range(15):
+            _, _, d, ex = env.step(torch.zeros(16, 12))
+            ended |= d & ~ex["time_outs"]
+        assert bool(ended.all()) == flag
+    # never stood: a quadruped start with its front feet down is not terminated for it
+    env = make(mode="hind", reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False, noise=False)
+    ended = torch.zeros(16, dtype=torch.bool)
+    for _ in range(15):
+        _, _, d, ex = env.step(torch.zeros(16, 12))
+        ended |= d & ~ex["time_outs"]
+    assert not ended.any() and not env.has_stood.any()

@@ -1,11 +1,14 @@
 """The Rerun recording read back from disk: estimate and truth series for every quantity exist,
 are finite and are aligned on the `step` and `sim_time` timelines; events and a blueprint too."""
+import socket
+from pathlib import Path
+
 import numpy as np
 import pyarrow as pa
 import pytest
 import rerun.chunk as rrc
 
-from conftest import hold_pose_policy
+from conftest import free_port, hold_pose_policy
 from tumbler_app.app.rerun_log import BATCH_STEPS, RerunLogger
 from tumbler_app.app.simulation import LiveSimulation
 
@@ -85,3 +88,47 @@ def test_off_logs_nothing(tmp_path):
     assert not logger.enabled
     logger.close()
     assert not (tmp_path / "never.rrd").exists()
+
+
+def listening_addresses(port: int) -> set:
+    """Local IPv4 addresses with a LISTEN socket on `port`, from /proc/net/tcp (Linux)."""
+    found = set()
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        address, hex_port = local.split(":")
+        if state == "0A" and int(hex_port, 16) == port:
+            found.add(socket.inet_ntoa(bytes.fromhex(address)[::-1]))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net/tcp")
+def test_serve_streams_on_localhost_only(tmp_path):
+    port = free_port()
+    logger = RerunLogger("serve", tmp_path / "live.rrd", grpc_port=port)
+    try:
+        assert logger.viewer_url == f"rerun+http://127.0.0.1:{port}/proxy"
+        assert listening_addresses(port) == {"127.0.0.1"}
+    finally:
+        logger.close()
+    assert (tmp_path / "live.rrd").is_file()
+
+
+def test_recording_stops_at_its_size_cap(tmp_path):
+    """A tiny cap: logging stops once the file passes it, says so in the recording, and the
+    simulation keeps stepping (log_step after the cap is a no-op)."""
+    from tumbler_app.app.rerun_log import SIZE_CHECK_BATCHES
+
+    path = tmp_path / "capped.rrd"
+    sim = LiveSimulation({"hind": hold_pose_policy}, "hind", "plane")
+    logger = RerunLogger("file", path, max_mb=0.001)      # 1 kB: passed within the first check
+    for _ in range((SIZE_CHECK_BATCHES + 5) * BATCH_STEPS):
+        logger.log_step(sim.step([0.0, 0.0, 0.0]))
+    assert logger.capped and not logger.enabled
+    size = path.stat().st_size
+    logger.log_step(sim.step([0.0, 0.0, 0.0]))
+    logger.close()
+    assert path.stat().st_size == size
+    texts = [t for t in read_columns(path)["/events"]["TextLog:text"]]
+    assert any("cap" in str(t) for t in texts)
+    with pytest.raises(ValueError, match="cap must be positive"):
+        RerunLogger("file", tmp_path / "bad.rrd", max_mb=0)

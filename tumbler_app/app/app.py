@@ -28,10 +28,10 @@ from .simulation import Event, LiveSimulation, StepReport
 log = logging.getLogger(__name__)
 
 READOUT_PERIOD_S = 0.2            # numbers and plots refresh at 5 Hz
-EVENT_NOTICES = {                 # events that also pop up in every tab: (title, colour)
+# Events that also pop up in every tab: (title, colour).  Falls and recoveries only go to the
+# event log and the counters: an undertrained policy can fall every second.
+EVENT_NOTICES = {
     "unstable": ("Simulation reset", "yellow"),
-    "fall": ("The robot fell", "orange"),
-    "recovery": ("The robot recovered", "green"),
     "mode": ("Mode switched", "blue"),
     "terrain": ("Terrain changed", "blue"),
 }

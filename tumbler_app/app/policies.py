@@ -13,6 +13,8 @@ MODES = ("quad", "hind", "front")
 MODE_LABELS = {"quad": "Quad (4 legs)", "hind": "Hind legs", "front": "Front legs"}
 # card sections worth showing in the UI (the rest, e.g. env_cfg or versions, stays in the file)
 CARD_SECTIONS = ("eval", "final")
+LABEL_KEYS = ("mode", "command", "shipped", "created")   # the strings worth a row
+SETUP_KEYS = ("agents", "mode", "seconds", "steps", "repeats", "wall_s", "suite", "checkpoint")  # not results
 
 
 @dataclass
@@ -53,10 +55,14 @@ class ModeCheckpoint:
         return f"{trained}; passed its bar ({', '.join(suites)})"
 
 
+def how_to_get(mode: str, path: Path) -> str:
+    return (f"Train one with `tumbler train --mode {mode}`, then ship it there with "
+            f"`tumbler ship runs/{mode}/model_<N>.pt {path} --command \"...\"` (writes the model card "
+            f"{path.with_suffix('.json')} too), or point --checkpoints at a folder that has it.")
+
+
 def missing_message(mode: str, path: Path) -> str:
-    return (f"no checkpoint for mode '{mode}': {path} does not exist. "
-            f"Train one with `tumbler train --mode {mode}` (it writes {path} and its model card "
-            f"{path.with_suffix('.json')}), or point --checkpoints at a folder that has it.")
+    return f"no checkpoint for mode '{mode}': {path} does not exist. {how_to_get(mode, path)}"
 
 
 def load_mode(directory: Path, mode: str) -> ModeCheckpoint:
@@ -69,12 +75,11 @@ def load_mode(directory: Path, mode: str) -> ModeCheckpoint:
     try:
         policy = load_policy(entry.path)
     except CheckpointError as exc:
-        entry.problem = (f"checkpoint {entry.path} could not be loaded: {exc}. "
-                         f"Replace it, or retrain with `tumbler train --mode {mode}`.")
+        entry.problem = f"checkpoint {entry.path} could not be loaded: {exc}. {how_to_get(mode, entry.path)}"
         return entry
     if policy.mode != mode:
-        entry.problem = (f"{entry.path} holds a '{policy.mode}' policy, not '{mode}'; "
-                         f"rename it to {policy.mode}.pt or retrain with `tumbler train --mode {mode}`.")
+        entry.problem = (f"{entry.path} holds a '{policy.mode}' policy, not '{mode}'; rename it to "
+                         f"{policy.mode}.pt. {how_to_get(mode, entry.path)}")
         return entry
     entry.policy = policy
     entry.card, entry.card_problem = read_card(entry.card_path)
@@ -97,7 +102,7 @@ def load_all(directory: Path) -> dict[str, ModeCheckpoint]:
     return {mode: load_mode(Path(directory), mode) for mode in MODES}
 
 
-def card_markdown(entry: ModeCheckpoint, max_rows: int = 16) -> str:
+def card_markdown(entry: ModeCheckpoint, max_rows: int = 24) -> str:
     """A model card as a small markdown table: its top-level figures and the evaluation results,
     whatever the trainer and the evaluator recorded."""
     head = f"**{MODE_LABELS[entry.mode]}** (`{entry.path.name}`): {entry.verdict()}"
@@ -115,14 +120,20 @@ def card_markdown(entry: ModeCheckpoint, max_rows: int = 16) -> str:
     return "\n".join(lines)
 
 
-def _card_rows(card: dict, prefix: str = "") -> list:
-    rows = []
+def _card_rows(card: dict) -> list:
+    """Top-level figures first, then each section's figures (one level into each evaluation
+    suite); strings other than a few labels, lists and deeper tables stay in the file."""
+    def figures(table: dict, prefix: str) -> list:
+        return [(f"{prefix}{k}", v) for k, v in table.items()
+                if _is_scalar(v) and (not isinstance(v, str) or k in LABEL_KEYS)]
+
+    rows = figures(card, "")
     for key, value in card.items():
-        name = f"{prefix}{key}"
-        if _is_scalar(value) and not isinstance(value, str) or key in ("mode", "command", "shipped", "created"):
-            rows.append((name, value))
-        elif isinstance(value, dict) and (prefix or name.startswith(CARD_SECTIONS)):
-            rows += _card_rows(value, f"{name}.")
+        if isinstance(value, dict) and key.startswith(CARD_SECTIONS):
+            rows += figures(value, f"{key}.")
+            for name, sub in value.items():
+                if isinstance(sub, dict):
+                    rows += [r for r in figures(sub, f"{key}.{name}.") if r[0].rsplit(".", 1)[1] not in SETUP_KEYS]
     return rows
 
 
@@ -132,5 +143,5 @@ def _is_scalar(value) -> bool:
 
 def _fmt(value) -> str:
     if isinstance(value, float):
-        return f"{value:.3g}"
+        return f"{value:.4g}"
     return str(value).replace("|", "/")

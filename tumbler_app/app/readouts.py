@@ -10,13 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import viser
-import viser.uplot as uplot
 
 from .policies import MODE_LABELS
 from .simulation import Event, StepReport
 
-ESTIMATE_HEX, TRUTH_HEX, COMMAND_HEX = "#ff8c00", "#1e78ff", "#888888"
-# (title, unit, scale to display units, column in the sample table per series)
+ESTIMATE_HEX, TRUTH_HEX = "#ff8c00", "#1e78ff"   # the scene's colours (scene.py)
+# tab -> charts (title, display unit); chart i plots columns 1 + 2i (estimate) and 2 + 2i (truth) of _samples
 CHARTS = {
     "Velocity": (("body velocity x", "m/s"), ("body velocity y", "m/s"), ("body velocity z", "m/s")),
     "CoM−CoP": (("CoM−CoP x", "cm"), ("CoM−CoP y", "cm"), ("CoM−CoP z", "cm")),

@@ -29,6 +29,7 @@ ESTIMATE_RGB, TRUTH_RGB = (255, 140, 0), (30, 120, 255)
 AXES = "xyz"
 TARGETS = ("file", "serve", "off")
 BATCH_STEPS = 10           # 0.2 s of steps per send: a live viewer lags by at most that
+SIZE_CHECK_BATCHES = 50    # look at the .rrd size every 10 s of simulation
 EVENT_LEVELS = {"fall": "WARN", "unstable": "ERROR", "push": "INFO", "mode": "INFO"}
 
 
@@ -51,11 +52,18 @@ class RerunLogger:
     """target: 'file' (an .rrd), 'serve' (the .rrd and a gRPC server on 127.0.0.1 that a Rerun
     viewer connects to), or 'off'."""
 
-    def __init__(self, target: str, rrd_path: Path | str, grpc_port: int = 9876):
+    def __init__(self, target: str, rrd_path: Path | str, grpc_port: int = 9876, max_mb: float | None = 1000.0):
         if target not in TARGETS:
             raise ValueError(f"rerun target must be one of {TARGETS}, got {target!r}")
+        if max_mb is not None and max_mb <= 0:
+            raise ValueError(f"the .rrd size cap must be positive, got {max_mb} MB")
         self.target = target
         self.rrd_path = Path(rrd_path)
+        # A long session writes ~30-100 KB/s; past the cap the recording stops (with a notice in
+        # the log and the recording) instead of filling the disk.
+        self.max_bytes = None if max_mb is None else int(max_mb * 1e6)
+        self.capped = False
+        self._batches = 0
         self.viewer_url: str | None = None
         self.rec: rr.RecordingStream | None = None
         self._pending: list[StepReport] = []
@@ -102,6 +110,10 @@ class RerunLogger:
     def flush(self) -> None:
         if self.rec is None or not self._pending:
             return
+        self._batches += 1
+        if self._batches % SIZE_CHECK_BATCHES == 0 and self._over_cap():
+            self._stop_at_cap(self._pending[-1])
+            return
         steps, self._pending = self._pending, []
         times = [rr.TimeColumn("step", sequence=[r.step for r in steps]),
                  rr.TimeColumn("sim_time", duration=[r.sim_time for r in steps])]
@@ -126,6 +138,23 @@ class RerunLogger:
         send("action", [r.action for r in steps])
         send("joint_pos", [r.joint_pos for r in steps])
         send("upright", [float(r.upright) for r in steps])
+
+    def _over_cap(self) -> bool:
+        if self.max_bytes is None:
+            return False
+        self.rec.flush()
+        return self.rrd_path.is_file() and self.rrd_path.stat().st_size >= self.max_bytes
+
+    def _stop_at_cap(self, last: StepReport) -> None:
+        text = (f"{self.rrd_path} reached its {self.max_bytes / 1e6:.0f} MB cap; Rerun logging stopped "
+                f"(restart tumbler serve, or raise --rrd-max-mb)")
+        log.warning(text)
+        self.rec.set_time("step", sequence=last.step)
+        self.rec.set_time("sim_time", duration=last.sim_time)
+        self.rec.log("events", rr.TextLog(f"[rerun] {text}", level="WARN"))
+        self._pending = []
+        self.capped = True
+        self.close()
 
     def log_event(self, e: Event) -> None:
         if self.rec is None:

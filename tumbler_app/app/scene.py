@@ -105,8 +105,9 @@ class RobotScene:
                     wxyz=wxyz, position=pos + np.array([0.0, 0.0, -0.001]), shadow_opacity=0.3)
             elif kind == mujoco.mjtGeom.mjGEOM_HFIELD:
                 vertices, faces = heightfield_mesh(model, int(model.geom_dataid[g]))
+                shaded = tuple(int(c * 0.7) for c in rgb)   # flat-shaded facets read too pale otherwise
                 scene.add_mesh_simple(
-                    f"/world/ground/hfield{g}", vertices, faces, color=rgb, flat_shading=True,
+                    f"/world/ground/hfield{g}", vertices, faces, color=shaded, flat_shading=True,
                     wxyz=wxyz, position=pos, receive_shadow=True, cast_shadow=False)
 
     def _add_robot(self, model: mujoco.MjModel) -> None:

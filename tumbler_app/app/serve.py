@@ -36,6 +36,8 @@ def add_serve_args(parser: argparse.ArgumentParser) -> None:
                              "on 127.0.0.1:--rerun-port for a Rerun viewer; off: no logging (default file)")
     parser.add_argument("--rrd", type=Path, default=Path("runs/serve.rrd"), help="Rerun file (default runs/serve.rrd)")
     parser.add_argument("--rerun-port", type=int, default=9876, help="gRPC port for --rerun serve (default 9876)")
+    parser.add_argument("--rrd-max-mb", type=float, default=1000.0,
+                        help="stop Rerun logging when the .rrd reaches this size (default 1000 MB)")
     parser.add_argument("--max-seconds", type=float, default=None,
                         help="stop after this many seconds of wall-clock time (tests, screenshots)")
 
@@ -46,12 +48,11 @@ def _fail(message: str) -> int:
 
 
 def _load_checkpoints(directory: Path, mode: str):
-    from .policies import load_all
+    from .policies import how_to_get, load_all
 
     if not directory.is_dir():
-        raise PreflightError(f"checkpoint folder {directory} does not exist. Train a policy with "
-                             f"`tumbler train --mode {mode}` (it writes {directory / (mode + '.pt')}), or "
-                             f"point --checkpoints at the folder that holds the .pt files.")
+        raise PreflightError(f"checkpoint folder {directory} does not exist, so there is no "
+                             f"{directory / (mode + '.pt')}. {how_to_get(mode, directory / (mode + '.pt'))}")
     entries = load_all(directory)
     if not entries[mode].available:
         raise PreflightError(entries[mode].problem)
@@ -73,12 +74,15 @@ def run_serve(args: argparse.Namespace) -> int:
             check_writable_file(args.rrd, "the Rerun recording")
         if args.rerun == "serve":
             check_port_free("127.0.0.1", args.rerun_port, "the Rerun gRPC server")
+        if not args.rrd_max_mb > 0:
+            raise PreflightError(f"--rrd-max-mb must be positive, got {args.rrd_max_mb}")
         if args.max_seconds is not None and not args.max_seconds > 0:
             raise PreflightError(f"--max-seconds must be positive, got {args.max_seconds}")
         checkpoints = _load_checkpoints(args.checkpoints, args.mode)
     except PreflightError as exc:
         return _fail(str(exc))
 
+    import mujoco
     import torch
 
     from .app import PortInUse, TumblerApp   # viser, mujoco: only once the input is known good
@@ -87,9 +91,12 @@ def run_serve(args: argparse.Namespace) -> int:
     # One policy call per 20 ms on a batch of one: extra intra-op threads only fight the
     # physics, the web server and (often) a training run for the same cores.
     torch.set_num_threads(1)
+    # MuJoCo's warnings (an unstable state, which the app resets) go to the server log rather
+    # than to a MUJOCO_LOG.TXT in the working directory.
+    mujoco.set_mju_user_warning(lambda message: log.warning("MuJoCo: %s", message.strip()))
 
     try:
-        rerun = RerunLogger(args.rerun, args.rrd, grpc_port=args.rerun_port)
+        rerun = RerunLogger(args.rerun, args.rrd, grpc_port=args.rerun_port, max_mb=args.rrd_max_mb)
     except Exception as exc:  # noqa: BLE001 - rerun reports sink problems as assorted errors
         return _fail(f"cannot start Rerun logging ({args.rerun}, {args.rrd}): {exc}")
     try:

@@ -15,6 +15,7 @@ from .. import balance, control
 from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
 from ..sim.env import CONTROL_DT, MAX_QVEL
 from ..sim.modes import get_mode, heading_yaw
+from ..sim.spawn import place_on_ground
 from ..sim.observations import COMMAND_SCALE, OBS_DIM
 from .scene import BalanceMarkers
 
@@ -85,8 +86,9 @@ class LiveSimulation:
         rears up from there."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        d.qpos[2] = float(self.ground(0.0, 0.0)) + QUAD_RESET_HEIGHT
-        d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        position, quat = place_on_ground(self.ground, np.zeros(1), np.zeros(1), QUAD_RESET_HEIGHT,
+                                         np.array([[1.0, 0.0, 0.0, 0.0]]))
+        d.qpos[0:3], d.qpos[3:7] = position[0], quat[0]
         d.qpos[self.index.qpos_adr] = names.DEFAULT_POSE
         d.ctrl[self.index.actuator_ids] = names.DEFAULT_POSE
         mujoco.mj_forward(m, d)
@@ -190,14 +192,16 @@ class LiveSimulation:
 
     def _track_falls(self, truth) -> None:
         """A fall is the step the robot goes from standing to fallen; a recovery is the step it
-        is upright again after a fall (a bipedal start on four legs is neither)."""
+        is upright again after a fall (a bipedal start on four legs is neither).  A bipedal robot
+        that comes down on all four feet has "fallen" out of its mode, and the event says so."""
         fallen = bool(truth.fallen)
         if self._fallen is False and fallen:
             self._fell = True
-            self._emit("fall", "fell")
+            on_four_feet = bool(np.all(truth.feet_contact) and not truth.trunk_contact)
+            self._emit("fall", "dropped onto four legs" if on_four_feet else "fell")
         elif self._fell and truth.upright:
             self._fell = False
-            self._emit("recovery", "recovered")
+            self._emit("recovery", "upright again")
         self._fallen = fallen
 
     def _emit(self, kind: str, text: str, **data) -> None:

@@ -11,9 +11,7 @@ import numpy as np
 import torch
 
 from ..sim.env import CONTROL_DT, EnvConfig, TumblerEnv
-from ..sim.modes import get_mode, up_alignment
-
-STAND_COS = 0.8      # up axis within ~37 deg of vertical counts as standing in that mode
+from ..sim.modes import STAND_COS, get_mode, up_alignment
 
 
 def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, randomize: bool = True,
@@ -22,7 +20,8 @@ def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, rand
     shares = {"quad": (1.0, 0.0, 0.0), "stance": (0.0, 1.0, 0.0), "fallen": (0.0, 0.0, 1.0)}[start]
     cfg = EnvConfig(mode=mode, num_envs=agents, terrain=terrain, seed=seed, threads=threads, randomize=randomize,
                     noise=True, pushes=False, command_interval_s=1e9, episode_s=seconds + 60.0,
-                    reset_shares=shares, terminate_on_contact=False, fallen_grace_s=0.0)
+                    reset_shares=shares, terminate_on_contact=False, terminate_on_lifted_contact=False,
+                    fallen_grace_s=0.0)
     return TumblerEnv(cfg)
 
 

@@ -1,6 +1,7 @@
 """The training configuration: one plain dict in rsl-rl 5.5's layout.
 
-PPO figures are the authors' (facts.md section 2): clip 0.2, value coef 1 (clipped), entropy 0.01,
+PPO figures are the authors' (facts.md section 2): clip 0.2, value coef 1 (clipped), entropy 0.01
+(lower on two legs, see ENTROPY_COEF),
 5 epochs x 4 minibatches, lr 1e-3 with adaptive KL 0.01, gamma 0.99, lambda 0.95, 24 steps/env.
 Classes are named as "module:Class" strings so the dict stays JSON-serialisable (run cards).
 """
@@ -20,9 +21,14 @@ def env_ablation(ablation: str) -> str:
 
 PRECISIONS = ("fp32", "bf16")
 
+# Entropy bonus.  Departure on two legs: with the authors' 0.01 our hind run's action std rose
+# from 1.00 to 1.04 over 464 iterations (quad: fell to 0.58), i.e. 0.26 rad of exploration noise
+# per joint on a robot balancing on two feet; a smaller bonus lets PPO narrow it.
+ENTROPY_COEF = {"quad": 0.01, "hind": 0.003, "front": 0.003}
+
 
 def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: int = 24,
-                 precision: str = "fp32") -> dict:
+                 precision: str = "fp32", entropy_coef: float = 0.01) -> dict:
     use_estimator = ablation != "vanilla"
     actor_groups = ["policy", "history"] if use_estimator else ["policy"]
     return {
@@ -59,7 +65,7 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             "clip_param": 0.2,
             "value_loss_coef": 1.0,
             "use_clipped_value_loss": True,
-            "entropy_coef": 0.01,
+            "entropy_coef": entropy_coef,
             "num_learning_epochs": 5,
             "num_mini_batches": 4,
             "learning_rate": 1e-3,

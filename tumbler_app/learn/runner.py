@@ -132,6 +132,13 @@ class TumblerRunner(OnPolicyRunner):
             return "actor (critic shapes differ; fresh critic)"
         return "actor and critic"
 
+    def set_action_std(self, std: float) -> float:
+        """Overwrite the Gaussian's std parameter (scalar parameterisation, config.py)."""
+        distribution = self.alg.get_policy().distribution
+        with torch.no_grad():
+            distribution.std_param.fill_(std)
+        return std
+
     def save_deploy_policy(self, path: Path, extra_meta: dict | None = None) -> Path:
         meta = {**self.run_meta, "iterations": self.logger.iterations_done, "samples": self.logger.samples_done,
                 "wall_s": self.logger.wall_done_s, **(extra_meta or {})}

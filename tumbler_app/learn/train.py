@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from tumbler_app.learn.checkpoint import CheckpointError, plain_data, write_model_card
-from tumbler_app.learn.config import ABLATIONS, MODES, PRECISIONS, env_ablation, train_config
+from tumbler_app.learn.config import ABLATIONS, ENTROPY_COEF, MODES, PRECISIONS, env_ablation, train_config
 from tumbler_app.learn.curves import plot_learning_curves
 from tumbler_app.learn.progress import read_history, read_progress
 from tumbler_app.learn.runner import TumblerRunner, list_checkpoints, newest_checkpoint
@@ -58,6 +58,10 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep", type=int, default=3, help="how many newest checkpoints to keep")
     parser.add_argument("--init", type=Path, default=None,
                         help="start from another run's weights (policy file or model_*.pt), e.g. quad -> hind")
+    parser.add_argument("--entropy-coef", type=float, default=None,
+                        help="PPO entropy bonus (default 0.01 on four legs, 0.003 on two; a resumed run keeps its own)")
+    parser.add_argument("--action-std", type=float, default=None,
+                        help="set the policy's action noise std at the start (e.g. narrower after --init)")
 
 
 def _read_run_file(run_dir: Path) -> dict:
@@ -82,6 +86,12 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         raise UsageError(f"--save-minutes must be positive, got {args.save_minutes}")
     if given["beta"] is not None and not 0.0 <= given["beta"] <= 1.0:
         raise UsageError(f"--beta must lie in [0, 1], got {given['beta']}")
+    entropy = getattr(args, "entropy_coef", None)
+    if entropy is not None and not 0.0 <= entropy <= 1.0:
+        raise UsageError(f"--entropy-coef must lie in [0, 1], got {entropy}")
+    action_std = getattr(args, "action_std", None)
+    if action_std is not None and not 0.0 < action_std <= 3.0:
+        raise UsageError(f"--action-std must lie in (0, 3], got {action_std}")
     if args.resume and args.init is not None:
         raise UsageError("--resume continues a run from its own checkpoint; it cannot be combined with --init")
 
@@ -93,7 +103,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         raise UsageError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")
     settings = {"run_dir": Path(run_dir), "threads": args.threads or os.cpu_count() or 1,
                 "save_minutes": args.save_minutes, "keep": args.keep, "resume": args.resume,
-                "init": args.init, "checkpoint": None}
+                "init": args.init, "checkpoint": None, "action_std": action_std}
 
     if args.resume:
         stored = _read_run_file(settings["run_dir"])
@@ -104,6 +114,8 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings.update({k: stored[k] for k in FIXED_ON_RESUME})
         settings["iterations"] = given["iterations"] or stored["iterations"]
         settings["precision"] = precision or stored.get("precision", "fp32")
+        # runs from before the option trained with the authors' 0.01
+        settings["entropy_coef"] = entropy if entropy is not None else stored.get("entropy_coef", 0.01)
         settings["checkpoint"] = newest_checkpoint(settings["run_dir"])
         if settings["checkpoint"] is None:
             raise UsageError(f"{settings['run_dir']} holds no model_*.pt checkpoint to resume from")
@@ -116,6 +128,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings.update({k: (given[k] if given[k] is not None else DEFAULTS[k]) for k in DEFAULTS})
         settings["mode"], settings["ablation"] = mode, ablation
         settings["precision"] = precision or "fp32"
+        settings["entropy_coef"] = entropy if entropy is not None else ENTROPY_COEF[mode]
     return settings
 
 
@@ -206,9 +219,11 @@ def _train(settings: dict) -> int:
     np.random.seed(seed)
 
     env = make_env(settings, seed)
-    train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"])
+    train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
+                             entropy_coef=settings["entropy_coef"])
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
     run_meta.update(iterations=settings["iterations"], precision=settings["precision"],
+                    entropy_coef=settings["entropy_coef"],
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None)
     if settings["resume"]:
@@ -223,6 +238,8 @@ def _train(settings: dict) -> int:
         loaded = f", resumed from {settings['checkpoint'].name}"
     elif settings["init"] is not None:
         loaded = f", {runner.init_from(settings['init'])} from {settings['init']}"
+    if settings["action_std"] is not None:
+        loaded += f", action std set to {runner.set_action_std(settings['action_std'])}"
     print(_header(settings, runner, loaded), flush=True)
 
     remaining = settings["iterations"] - runner.current_learning_iteration

@@ -85,6 +85,16 @@ class GroundHeight:
             self._grid = data * model.hfield_size[hid, 2] - terrain.amplitude_m
             self._n = nrow
 
+    def normal(self, x: np.ndarray, y: np.ndarray, span: float = 0.15) -> np.ndarray:
+        """(..., 3) unit ground normals, by central differences over +-span (about half the Go1's
+        footprint, so bumps smaller than the robot do not tilt it); exact on slopes."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        dhdx = (self(x + span, y) - self(x - span, y)) / (2 * span)
+        dhdy = (self(x, y + span) - self(x, y - span)) / (2 * span)
+        n = np.stack([-dhdx, -dhdy, np.ones_like(dhdx)], axis=-1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
     def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)

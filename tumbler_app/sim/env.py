@@ -22,8 +22,9 @@ from .. import balance
 from ..rewards import RewardInputs, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from . import observations as ob
-from .modes import MODES, get_mode, heading_yaw, up_alignment, world_to_heading
+from .modes import MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
 from .randomization import PRIVILEGED_DR_DIM, DomainRandomization, RandomizationRanges
+from .spawn import place_on_ground, quat_yaw_pitch_roll
 
 CONTROL_DT = 0.02
 SUBSTEPS = 4
@@ -67,6 +68,7 @@ class EnvConfig:
                                            # None: RESET_SHARES of the mode
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
     terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
+    terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
     latency_substeps: tuple = (0, 3)
 
@@ -132,6 +134,7 @@ class TumblerEnv:
         self.air_time = np.zeros((n, 4))
         self.last_contact = np.zeros((n, 4), dtype=bool)
         self.grace_steps = np.zeros(n, dtype=np.int64)
+        self.has_stood = np.zeros(n, dtype=bool)     # stood in the mode's stance this episode
         self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
         self.clean_obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
         self.history = np.zeros((n, ob.HISTORY_DIM), dtype=np.float32)
@@ -312,6 +315,13 @@ class TumblerEnv:
             touching |= q["trunk_contact"]
         if self.config.terminate_on_limb_contact:
             touching |= q["limb_contacts"] > 0
+        if self.config.terminate_on_lifted_contact and self.mode.lifted.any():
+            # Departure: the authors only penalise lifted-foot forces.  Measured: with the penalty
+            # alone our hind policy rose in 0.5 s but put its front feet down 20-30% of the time
+            # (the survival bar asks for >= 90% up), so once it has stood, a touch ends the episode.
+            lifted_down = (q["feet_contact"] & self.mode.lifted).any(axis=1)
+            self.has_stood |= (q["up_cos"] > STAND_COS) & ~lifted_down
+            touching |= self.has_stood & lifted_down
         terminated = touching & armed
         timed_out = self._episode_length >= self.max_episode_length
         return terminated, timed_out
@@ -373,6 +383,7 @@ class TumblerEnv:
         self.physics.state[rows] = states
         self.physics.refresh_sensors(rows)
         self.grace_steps[rows] = 0
+        self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)
         self._episode_length[rows] = 0
         self.actions[rows] = 0.0
@@ -409,10 +420,10 @@ class TumblerEnv:
         height = np.array([base_mode[p].target_height + 0.03 if mode_name != "quad" else 0.34 for p in pick])
         pose = pose * self.rng.uniform(0.9, 1.1, (k, 12))
         st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
-        st[:, self.base_qpos[0]] = xy[:, 0]
-        st[:, self.base_qpos[1]] = xy[:, 1]
-        st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + height
-        st[:, self.base_qpos[3:7]] = _quat_yaw_pitch_roll(yaw, pitch, np.zeros(k))
+        position, quat = place_on_ground(self.ground, xy[:, 0], xy[:, 1], np.broadcast_to(height, k),
+                                         quat_yaw_pitch_roll(yaw, pitch, np.zeros(k)))
+        st[:, self.base_qpos[0:3]] = position
+        st[:, self.base_qpos[3:7]] = quat
         st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
         return st
 
@@ -432,14 +443,6 @@ class TumblerEnv:
         # dropped from 0.5 m: legs in a random pose reach ~0.45 m from the base and must not
         # start inside the ground (that launches the robot)
         st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + 0.5
-        st[:, self.base_qpos[3:7]] = _quat_yaw_pitch_roll(yaw, pitch, roll)
+        st[:, self.base_qpos[3:7]] = quat_yaw_pitch_roll(yaw, pitch, roll)
         return st
 
-
-def _quat_yaw_pitch_roll(yaw, pitch, roll) -> np.ndarray:
-    """(k, 4) wxyz quaternions of R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    return np.stack([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
-                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr], axis=1)

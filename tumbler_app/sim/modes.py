@@ -18,6 +18,8 @@ import numpy as np
 
 from ..robot import names
 
+STAND_COS = 0.8      # up axis within ~37 deg of vertical counts as standing in that mode
+
 
 @dataclass(frozen=True)
 class Mode:

@@ -1,0 +1,42 @@
+"""Where a reset puts the base: orientation quaternions (wxyz, MuJoCo's order) and placement on
+sloped ground, so that on a 20 deg slope the robot starts square to the surface instead of level
+with its uphill feet inside the ground."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def quat_yaw_pitch_roll(yaw, pitch, roll) -> np.ndarray:
+    """(k, 4) quaternions of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    return np.stack([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
+                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr], axis=1)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k, 4) Hamilton products a * b (rotate by b, then by a)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def quat_from_up_to(normal: np.ndarray) -> np.ndarray:
+    """(k, 4) shortest rotations taking world z onto the unit vectors `normal` (k, 3); normals
+    here are never near -z (ground slopes stay within +-45 deg)."""
+    n = np.asarray(normal, dtype=float)
+    # q = (1 + z.n, z x n) normalised: half-angle form of the rotation between two unit vectors
+    q = np.stack([1.0 + n[:, 2], -n[:, 1], n[:, 0], np.zeros(len(n))], axis=1)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def place_on_ground(ground, x: np.ndarray, y: np.ndarray, height, quat: np.ndarray):
+    """Base positions (k, 3) `height` above the ground along its normal at (x, y), and the
+    orientations `quat` (given as if on flat ground) tilted with the surface."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = ground.normal(x, y)
+    surface = np.stack([x, y, ground(x, y)], axis=1)
+    position = surface + np.asarray(height, float).reshape(-1, 1) * n
+    return position, quat_multiply(quat_from_up_to(n), quat)
