@@ -28,6 +28,10 @@ def test_joint_and_torque_limits(model):
         np.testing.assert_allclose(r, expected[part])
         np.testing.assert_allclose(model.actuator_forcerange[a], [-torque[part], torque[part]])
         assert model.actuator_gainprm[a, 0] == 30.0 and model.actuator_biasprm[a, 2] == -0.8
+        # targets reach past each joint limit by the offset that saturates the servo's torque, so
+        # a joint near its limit can still be pushed with the full torque
+        np.testing.assert_allclose(model.actuator_ctrlrange[a], [r[0] - torque[part] / 30, r[1] + torque[part] / 30],
+                                   atol=2e-3)
 
 
 def test_stands_at_published_height_under_nominal_pd(model):

@@ -22,14 +22,18 @@
     <default class="visual">
       <geom contype="0" conaffinity="0" group="1" density="0" mass="0"/>
     </default>
+    <!-- Servo targets may pass the joint range by the offset at which the servo reaches its torque
+         limit (23.7/30 = 0.79 rad hip/thigh, 35.55/30 = 1.185 rad calf), as on the real motors
+         and in the authors' code: clamped at the joint range, a leg near full extension could
+         push only Kp * (limit - q), ~9 N m at the knee of a robot standing on two legs. -->
     <default class="hip_servo">
-      <position kp="30" kv="0.8" forcerange="-23.7 23.7" ctrlrange="-0.863 0.863"/>
+      <position kp="30" kv="0.8" forcerange="-23.7 23.7" ctrlrange="-1.653 1.653"/>
     </default>
     <default class="thigh_servo">
-      <position kp="30" kv="0.8" forcerange="-23.7 23.7" ctrlrange="-0.686 4.501"/>
+      <position kp="30" kv="0.8" forcerange="-23.7 23.7" ctrlrange="-1.476 5.291"/>
     </default>
     <default class="calf_servo">
-      <position kp="30" kv="0.8" forcerange="-35.55 35.55" ctrlrange="-2.818 -0.888"/>
+      <position kp="30" kv="0.8" forcerange="-35.55 35.55" ctrlrange="-4.003 0.297"/>
     </default>
   </default>
 

@@ -17,7 +17,9 @@ ANG_VEL_SCALE = 0.25
 DOF_VEL_SCALE = 0.05
 COMMAND_SCALE = np.array([2.0, 2.0, 0.25])
 ACTION_SCALE = 0.25        # joint target = default + 0.25 * action (authors)
-ACTION_CLIP = 4.0          # |action| <= 4, i.e. targets within 1 rad of the default pose
+# |action| <= 10: targets within 2.5 rad of the default pose.  With 4 (1 rad) the rear thighs of
+# a robot standing on its hind legs (q ~1.8-2.2 vs default 1.0) sat at the clip half the time.
+ACTION_CLIP = 10.0
 
 # Uniform observation noise half-widths (authors), applied in training only, in the units above
 # before scaling: ang_vel rad/s, gravity, joint pos rad, joint vel rad/s.
