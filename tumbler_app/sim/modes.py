@@ -42,10 +42,13 @@ class Mode:
 
 QUAD = Mode("quad", (False, False, False, False), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0), 0.30, 0.0,
             names.DEFAULT_POSE)
-# Nose up: rear feet under the hips (thigh 2.2, calf -1.2 put the foot below the hip joint and the
-# base ~0.56 m up, the authors' 0.55 m target); front legs folded.
-HIND = Mode("hind", (True, True, False, False), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.55, -np.pi / 2,
-            (0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 2.2, -1.2, -0.1, 2.2, -1.2))
+# Nose up: rear feet under the hips with the knees bent to mid-range (thigh 2.4, calf -1.65: base
+# 0.50 m up); front legs folded.  Departure: the authors' 0.55 m target leaves the Go1's knee
+# ~0.4 rad from its extension limit (base 0.60 m with a straight leg).  Our policies trained
+# against 0.55 stood on knees locked at the limit (zero servo effort) and, with no slack left to
+# step, fell after a median 2 s.
+HIND = Mode("hind", (True, True, False, False), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.50, -np.pi / 2,
+            (0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 2.4, -1.65, -0.1, 2.4, -1.65))
 # Nose down: the thigh's lower limit (-0.686) lets the front feet reach only ~0.24 m below the
 # shoulders (thigh -0.6, calf -1.94), so the base stands lower, ~0.45 m.
 FRONT = Mode("front", (False, False, True, True), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0), 0.45, np.pi / 2,
