@@ -329,7 +329,7 @@ def training_lr(path):
 
 def test_train_cli_rejects_bad_values(tmp_path, capsys):
     for argv in (["--num-envs", "0"], ["--iterations", "-3"], ["--beta", "1.5"], ["--threads", "0"],
-                 ["--save-minutes", "0"], ["--keep", "0"]):
+                 ["--save-minutes", "0"], ["--keep", "0"], ["--entropy-coef", "-0.1"], ["--action-std", "0"]):
         assert run_train(parse(*argv, "--run-dir", str(tmp_path / "r"))) == 2
         assert "error" in capsys.readouterr().err
     assert run_train(parse("--resume", "--run-dir", str(tmp_path / "nothing"))) == 2
@@ -342,6 +342,21 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         parse("--mode", "moonwalk")
     with pytest.raises(UsageError, match="--init"):
         resolve_settings(parse("--init", str(tmp_path / "none.pt"), "--run-dir", str(tmp_path / "r")))
+
+
+def test_entropy_bonus_per_mode_and_action_std_override(tmp_path):
+    """Two legs default to the smaller entropy bonus (config.ENTROPY_COEF); --entropy-coef wins;
+    set_action_std writes the Gaussian's std that the next rollout samples with."""
+    for mode, expected in (("quad", 0.01), ("hind", 0.003), ("front", 0.003)):
+        assert resolve_settings(parse("--mode", mode, "--run-dir", str(tmp_path / mode)))["entropy_coef"] == expected
+    given = resolve_settings(parse("--mode", "hind", "--entropy-coef", "0.02", "--run-dir", str(tmp_path / "h2")))
+    assert given["entropy_coef"] == 0.02
+    meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 8, "terrain": "plane", "seed": 0,
+            "iterations": 1}
+    runner = TumblerRunner(StandInEnv(8), train_config(entropy_coef=0.003), tmp_path / "run", meta, 1)
+    assert runner.alg.entropy_coef == 0.003
+    runner.set_action_std(0.4)
+    torch.testing.assert_close(runner.alg.get_policy().distribution.std_param.detach(), torch.full((12,), 0.4))
 
 
 def test_short_training_on_the_real_env(tmp_path, capsys):
