@@ -92,7 +92,15 @@ def run_eval(args) -> int:
     dest.write_text(json.dumps(result, indent=1) + "\n")
     if args.update_card:
         from ..learn.ship import update_card_with_eval
-        print(f"updated {update_card_with_eval(Path(ckpt), _summary(result))}")
+        if args.suite == "ablation":
+            # each ablation checkpoint's card gets the figures measured on that very file
+            for v in result["variants"].values():
+                for f, figures in v["files"].items():
+                    own = {"suite": "ablation", "mode": args.mode, "agents": args.agents, "steps": args.steps,
+                           "success_at_last_step": figures}
+                    print(f"updated {update_card_with_eval(Path(f), own)}")
+        else:
+            print(f"updated {update_card_with_eval(Path(ckpt), _summary(result))}")
     print(json.dumps(_summary(result)))
     print(f"wrote {dest}" + (f" and {png}" if png else ""))
     return 0
@@ -107,16 +115,17 @@ def ablation(args, terrains) -> dict:
         files = sorted(folder.glob(f"{v}_s*.pt"))
         if not files:
             continue
-        per_terrain = {}
+        per_terrain, per_file = {}, {str(f): {} for f in files}
         for t in terrains:
             rates = []
             for f in files:
                 r = paper.paper_terrain_run(_load(str(f), args.mode), args.mode, t, args.agents, args.steps, args.seed)
                 rates.append(list(r["success"].values())[-1])
+                per_file[str(f)][t] = {"success": rates[-1], "vx_mean": r.get("vx_mean")}
             per_terrain[t] = {"mean": float(sum(rates) / len(rates)),
                               "std": float((sum((x - sum(rates) / len(rates)) ** 2 for x in rates) / len(rates)) ** 0.5),
                               "seeds": len(rates)}
-        variants[v] = per_terrain
+        variants[v] = dict(per_terrain, files=per_file)
     if not variants:
         raise ValueError(f"no ablation checkpoints in {folder} (expected <variant>_s<seed>.pt, "
                          f"variant in {', '.join(ABLATION_VARIANTS)}; train with tumbler train --ablation ...)")

@@ -1,0 +1,75 @@
+"""`tumbler eval` end to end on small versions of the suites: the shipped quad policy against an
+untrained network (a real difference the suite must see), the ablation suite's per-file model
+cards, and the bad-input messages."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from conftest import write_untrained_checkpoint
+from tumbler_app.cli import main
+
+SHIPPED_QUAD = Path(__file__).resolve().parents[1] / "checkpoints" / "quad.pt"
+
+
+def run_paper(tmp_path, checkpoint, name) -> dict:
+    out = tmp_path / f"{name}.json"
+    rc = main(["eval", "--suite", "paper", "--mode", "quad", "--checkpoint", str(checkpoint), "--agents", "16",
+               "--steps", "200", "--repeats", "1", "--terrain", "plane", "--out", str(tmp_path / "results"),
+               "--json", str(out)])
+    assert rc == 0
+    return json.loads(out.read_text())
+
+
+@pytest.mark.skipif(not SHIPPED_QUAD.is_file(), reason="no shipped quad policy")
+def test_paper_suite_tells_a_trained_walker_from_random_weights(tmp_path):
+    trained = run_paper(tmp_path, SHIPPED_QUAD, "trained")
+    untrained = run_paper(tmp_path, write_untrained_checkpoint(tmp_path, "quad"), "untrained")
+    assert set(trained) >= {"suite", "mode", "checkpoint", "agents", "steps", "repeats", "terrains"}
+    plane, random_plane = trained["terrains"]["plane"], untrained["terrains"]["plane"]
+    assert plane["success_mean"]["200"] >= 0.9
+    # walking forward on the 0.8 m/s command, against a random network that falls or drifts
+    assert 0.4 < plane["vx_mean"] < 1.2
+    assert random_plane["vx_mean"] is None or abs(random_plane["vx_mean"] - 0.8) > abs(plane["vx_mean"] - 0.8)
+    assert (tmp_path / "results" / "paper_quad.png").stat().st_size > 1000
+
+
+def test_ablation_suite_writes_each_files_own_card(tmp_path):
+    folder = tmp_path / "ablation"
+    folder.mkdir()
+    for name, seed in (("tumbler_s1", 1), ("tumbler_s2", 2)):
+        shutil.move(write_untrained_checkpoint(tmp_path, "quad", seed), folder / f"{name}.pt")
+        shutil.move(tmp_path / "quad.json", folder / f"{name}.json")
+    rc = main(["eval", "--suite", "ablation", "--mode", "quad", "--ablation-dir", str(folder), "--agents", "4",
+               "--steps", "30", "--terrain", "uneven4", "--out", str(tmp_path / "results"), "--update-card"])
+    assert rc == 0
+    result = json.loads((tmp_path / "results" / "ablation_quad.json").read_text())
+    summary = result["variants"]["tumbler"]["uneven4"]
+    assert summary["seeds"] == 2 and 0.0 <= summary["mean"] <= 1.0
+    for name in ("tumbler_s1", "tumbler_s2"):
+        card = json.loads((folder / f"{name}.json").read_text())
+        own = card["eval"]["ablation"]["success_at_last_step"]["uneven4"]["success"]
+        assert own == result["variants"]["tumbler"]["files"][str(folder / f"{name}.pt")]["uneven4"]["success"]
+        assert card["untrained"] is True           # the rest of the card is kept
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--suite", "paper", "--mode", "hind", "--terrain", "lava"], "lava"),
+    (["--suite", "survival", "--mode", "front"], "'quad' policy, but --mode is 'front'"),
+    (["--suite", "survival", "--mode", "quad", "--agents", "0"], "--agents must be positive"),
+    (["--suite", "ablation", "--mode", "quad", "--ablation-dir", "nowhere"], "no ablation checkpoints"),
+])
+def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
+    ckpt = write_untrained_checkpoint(tmp_path, "quad")
+    rc = main(["eval", *argv, "--checkpoint", str(ckpt), "--out", str(tmp_path / "results")])
+    assert rc == 2
+    assert message in capsys.readouterr().err
+
+
+def test_unknown_suite_is_refused(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["eval", "--suite", "dance"])
+    assert exc.value.code == 2 and "invalid choice: 'dance'" in capsys.readouterr().err
