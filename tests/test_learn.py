@@ -381,3 +381,20 @@ def test_short_training_on_the_real_env(tmp_path, capsys):
     assert any(p.name.startswith("events.out.tfevents") for p in run_dir.iterdir())
     # a fresh run into a dir with checkpoints is refused rather than overwriting them
     assert run_train(parse(*common, "--iterations", "3")) == 2
+
+
+def test_ablations_command_trains_and_ships_each_variant(tmp_path):
+    """One real (tiny) PPO iteration per variant, shipped with a card that records the budget;
+    a second call keeps what is already shipped."""
+    from tumbler_app.cli import main
+    argv = ["ablations", "--iterations", "1", "--num-envs", "8", "--seeds", "1", "--variants", "vanilla", "no-r5",
+            "--runs", str(tmp_path / "runs"), "--dest", str(tmp_path / "ablation"), "--precision", "fp32"]
+    assert main(argv) == 0
+    for variant, ablation, has_estimator in (("vanilla", "vanilla", False), ("no-r5", "no-r5", True)):
+        policy = ckpt.load_policy(tmp_path / "ablation" / f"{variant}_s1.pt")
+        assert (policy.ablation, policy.has_estimator) == (ablation, has_estimator)
+        card = json.loads((tmp_path / "ablation" / f"{variant}_s1.json").read_text())
+        assert card["iterations"] == 1 and f"--ablation {ablation} --seed 1 --iterations 1" in card["command"]
+    before = (tmp_path / "ablation" / "vanilla_s1.pt").stat().st_mtime_ns
+    assert main(argv) == 0
+    assert (tmp_path / "ablation" / "vanilla_s1.pt").stat().st_mtime_ns == before

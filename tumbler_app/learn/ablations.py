@@ -1,0 +1,58 @@
+"""`tumbler ablations`: train and ship the evaluation's ablation checkpoints (Fig. 1d / 7).
+
+TumblerNet, vanilla PPO, without r3 and without r5, for each seed, every run at the same budget
+(--iterations PPO iterations of 1024 envs x 24 steps), quadruped mode on flat ground by default.
+Each run is shipped to <dest>/<variant>_s<seed>.pt with its model card; files already there are
+kept, and a run an interruption stopped is resumed.  Measure them afterwards with
+`tumbler eval --suite ablation --mode quad --update-card`."""
+from __future__ import annotations
+
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+from .ship import ship
+
+VARIANTS = {"tumbler": "none", "vanilla": "vanilla", "no-r3": "no-r3", "no-r5": "no-r5"}
+
+
+def add_ablations_args(p) -> None:
+    p.add_argument("--mode", default="quad", choices=("hind", "front", "quad"))
+    p.add_argument("--iterations", type=int, default=70, help="budget of every run (default 70)")
+    p.add_argument("--num-envs", type=int, default=1024)
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--runs", default="runs/ablation", help="training run folders")
+    p.add_argument("--dest", default="checkpoints/ablation", help="where the shipped files go")
+    p.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
+
+
+def train_command(args, variant: str, seed: int) -> list:
+    return ["tumbler", "train", "--mode", args.mode, "--ablation", VARIANTS[variant], "--seed", str(seed),
+            "--iterations", str(args.iterations), "--num-envs", str(args.num_envs), "--precision", args.precision,
+            "--run-dir", str(Path(args.runs) / f"{variant}_s{seed}")]
+
+
+def run_ablations(args) -> int:
+    if args.iterations <= 0:
+        raise ValueError(f"--iterations must be positive, got {args.iterations}")
+    dest = Path(args.dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    for seed in args.seeds:               # seed-major: an early stop still leaves whole seeds
+        for variant in args.variants:
+            name = f"{variant}_s{seed}"
+            if (dest / f"{name}.pt").is_file():
+                print(f"{name}: shipped already, kept")
+                continue
+            cmd = train_command(args, variant, seed)
+            run_dir = Path(cmd[-1])
+            resume = ["--resume"] if (run_dir / "run.json").is_file() else []
+            print(f"{name}: {shlex.join(cmd + resume)}", flush=True)
+            # a child process per run: each starts from a clean torch / MuJoCo state
+            done = subprocess.run([sys.executable, "-m", "tumbler_app.cli", *cmd[1:], *resume])
+            if done.returncode != 0:
+                raise ValueError(f"{name}: training exited with {done.returncode}; see above")
+            shipped = ship(run_dir / f"model_{args.iterations}.pt", dest / f"{name}.pt", shlex.join(cmd))
+            print(f"{name}: shipped {shipped}", flush=True)
+    return 0
