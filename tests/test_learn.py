@@ -334,6 +334,11 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         assert "error" in capsys.readouterr().err
     assert run_train(parse("--resume", "--run-dir", str(tmp_path / "nothing"))) == 2
     assert "nothing to resume" in capsys.readouterr().err
+    assert run_train(parse("--device", "tpu-9", "--run-dir", str(tmp_path / "r"))) == 2
+    assert "not a torch device" in capsys.readouterr().err
+    if not torch.cuda.is_available():
+        assert run_train(parse("--device", "cuda", "--run-dir", str(tmp_path / "r"))) == 2
+        assert "sees no CUDA GPU" in capsys.readouterr().err
     bad_mode = parse("--run-dir", str(tmp_path / "r"))
     bad_mode.mode = "moonwalk"
     assert run_train(bad_mode) == 2

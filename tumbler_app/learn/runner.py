@@ -44,11 +44,11 @@ def newest_checkpoint(run_dir: Path) -> Path | None:
 
 class TumblerRunner(OnPolicyRunner):
     def __init__(self, env, train_cfg: dict, run_dir: Path, run_meta: dict, target_iterations: int,
-                 save_minutes: float = 3.0, keep: int = 3) -> None:
+                 save_minutes: float = 3.0, keep: int = 3, device: str = "cpu") -> None:
         Path(run_dir).mkdir(parents=True, exist_ok=True)
         # rsl-rl prints full model reprs and its obs-set table here; `describe()` says it in a line.
         with contextlib.redirect_stdout(io.StringIO()):
-            super().__init__(env, train_cfg, log_dir=str(run_dir), device="cpu")
+            super().__init__(env, train_cfg, log_dir=str(run_dir), device=device)
         self.run_dir = Path(run_dir)
         self.run_meta = run_meta
         self.target_iterations = target_iterations

@@ -54,6 +54,8 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
                         help="bf16: bfloat16 autocast for the networks, faster on CPUs with AMX/AVX512-BF16 "
                              "(default fp32; a resumed run keeps its own unless given)")
     parser.add_argument("--threads", type=int, default=None, help="CPU threads for physics and torch (default all)")
+    parser.add_argument("--device", default="cpu",
+                        help="torch device of the networks and PPO, e.g. cuda (physics always runs on the CPU)")
     parser.add_argument("--save-minutes", type=float, default=3.0, help="checkpoint every M minutes of wall time")
     parser.add_argument("--keep", type=int, default=3, help="how many newest checkpoints to keep")
     parser.add_argument("--init", type=Path, default=None,
@@ -103,6 +105,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         raise UsageError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")
     settings = {"run_dir": Path(run_dir), "threads": args.threads or os.cpu_count() or 1,
                 "save_minutes": args.save_minutes, "keep": args.keep, "resume": args.resume,
+                "device": _device(getattr(args, "device", "cpu")),
                 "init": args.init, "checkpoint": None, "action_std": action_std}
 
     if args.resume:
@@ -206,6 +209,17 @@ def _header(settings: dict, runner: TumblerRunner, loaded: str) -> str:
             f"networks: {runner.describe()}")
 
 
+def _device(name: str) -> str:
+    """The networks' device; a GPU that is not there is a usage error, not a CUDA traceback."""
+    try:
+        device = torch.device(name)
+    except RuntimeError:
+        raise UsageError(f"--device {name!r} is not a torch device (cpu, cuda, cuda:0, ...)") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise UsageError(f"--device {name}: this torch build sees no CUDA GPU")
+    return str(device)
+
+
 def _train(settings: dict) -> int:
     run_dir = settings["run_dir"]
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -222,7 +236,7 @@ def _train(settings: dict) -> int:
     train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
                              entropy_coef=settings["entropy_coef"])
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
-    run_meta.update(iterations=settings["iterations"], precision=settings["precision"],
+    run_meta.update(iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"],
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None)
@@ -231,7 +245,7 @@ def _train(settings: dict) -> int:
     (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
 
     runner = TumblerRunner(env, train_cfg, run_dir, run_meta, settings["iterations"],
-                           save_minutes=settings["save_minutes"], keep=settings["keep"])
+                           save_minutes=settings["save_minutes"], keep=settings["keep"], device=settings["device"])
     loaded = ""
     if settings["resume"]:
         runner.load(str(settings["checkpoint"]))
