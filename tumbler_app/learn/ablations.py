@@ -1,7 +1,8 @@
 """`tumbler ablations`: train and ship the evaluation's ablation checkpoints (Fig. 1d / 7).
 
 TumblerNet, vanilla PPO, without r3 and without r5, for each seed, every run at the same budget
-(--iterations PPO iterations of 1024 envs x 24 steps), quadruped mode on flat ground by default.
+(--iterations PPO iterations of 1024 envs x 24 steps), quadruped mode on uneven4 ground by default:
+the suite compares them on uneven4 / uneven8, and the authors train on rough ground too.
 Each run is shipped to <dest>/<variant>_s<seed>.pt with its model card; files already there are
 kept, and a run an interruption stopped is resumed.  Measure them afterwards with
 `tumbler eval --suite ablation --mode quad --update-card`."""
@@ -21,6 +22,7 @@ def add_ablations_args(p) -> None:
     p.add_argument("--mode", default="quad", choices=("hind", "front", "quad"))
     p.add_argument("--iterations", type=int, default=70, help="budget of every run (default 70)")
     p.add_argument("--num-envs", type=int, default=1024)
+    p.add_argument("--terrain", default="uneven4", help="training terrain of every run (default uneven4)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--runs", default="runs/ablation", help="training run folders")
@@ -30,7 +32,8 @@ def add_ablations_args(p) -> None:
 
 def train_command(args, variant: str, seed: int) -> list:
     return ["tumbler", "train", "--mode", args.mode, "--ablation", VARIANTS[variant], "--seed", str(seed),
-            "--iterations", str(args.iterations), "--num-envs", str(args.num_envs), "--precision", args.precision,
+            "--iterations", str(args.iterations), "--num-envs", str(args.num_envs), "--terrain", args.terrain,
+            "--precision", args.precision,
             "--run-dir", str(Path(args.runs) / f"{variant}_s{seed}")]
 
 
