@@ -73,3 +73,27 @@ def test_unknown_suite_is_refused(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["eval", "--suite", "dance"])
     assert exc.value.code == 2 and "invalid choice: 'dance'" in capsys.readouterr().err
+
+
+def test_a_flight_phase_is_standing_but_a_launch_is_not():
+    """PostureTracker: front-leg stance, base upright at 0.45 m; both front feet leave the ground.
+    Up to 0.3 s in the air (a hop) still counts as standing, longer does not."""
+    import numpy as np
+
+    from tumbler_app.eval.rollout import FLIGHT_STEPS, PostureTracker
+
+    rot = np.array([[[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]])   # nose down: body -x is up
+    def state(front_feet_down: bool) -> dict:
+        contact = np.array([[front_feet_down, front_feet_down, False, False]])
+        return {"rot": rot, "base_height": np.array([0.45]), "feet_contact": contact,
+                "trunk_contact": np.array([False]), "limb_contacts": np.array([0])}
+    track = PostureTracker("front", 1)
+    track.update(state(True), 0)
+    assert track.standing(state(True))[0] and track.stand_step[0] == 0
+    for t in range(1, FLIGHT_STEPS + 1):
+        track.update(state(False), t)
+    assert track.standing(state(False))[0]
+    track.update(state(False), FLIGHT_STEPS + 1)
+    assert not track.standing(state(False))[0]
+    track.update(state(True), FLIGHT_STEPS + 2)
+    assert track.standing(state(True))[0]

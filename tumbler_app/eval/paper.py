@@ -117,6 +117,7 @@ def kick_recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, 
     back_step = np.full(agents, -1)
     for t in range(int(limit_s / CONTROL_DT)):
         q = run.step()
+        track.update(q, t, count_failures=False)
         st = track.standing(q)
         down |= ~st
         first = down & st & (back_step < 0)

@@ -25,6 +25,9 @@ def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, rand
     return TumblerEnv(cfg)
 
 
+FLIGHT_STEPS = int(round(0.3 / CONTROL_DT))    # 0.3 s: longer in the air is not standing
+
+
 @dataclass
 class PostureTracker:
     """Per-agent bookkeeping of the paper's failure rule and of standing in a mode."""
@@ -35,6 +38,7 @@ class PostureTracker:
     stand_step: np.ndarray = field(init=False)    # first step standing in the mode (-1: never)
     lifted_up_steps: np.ndarray = field(init=False)
     steps_since_stand: np.ndarray = field(init=False)
+    airborne_steps: np.ndarray = field(init=False)   # steps since a stance foot last touched down
 
     def __post_init__(self):
         self.failed = np.zeros(self.n, bool)
@@ -42,17 +46,23 @@ class PostureTracker:
         self.stand_step = np.full(self.n, -1)
         self.lifted_up_steps = np.zeros(self.n)
         self.steps_since_stand = np.zeros(self.n)
+        self.airborne_steps = np.zeros(self.n, dtype=np.int64)
 
     def standing(self, q: dict) -> np.ndarray:
         m = get_mode(self.mode)
         cos = up_alignment(q["rot"], m)
         ok = (cos > STAND_COS) & (q["base_height"] > 0.75 * m.target_height)
-        ok &= (q["feet_contact"] & m.stance_feet).any(axis=1)      # on its feet, not in the air
+        # On its feet, not thrown into the air: a stance foot touched down within FLIGHT_STEPS.
+        # The flight phase of a hopping or bounding gait is not a fall (measured: a front-leg
+        # policy had both front feet up in 33% of final frames while balancing at up_cos 0.98).
+        ok &= self.airborne_steps <= FLIGHT_STEPS
         if m.lifted.any():
             ok &= ~(q["feet_contact"] & m.lifted).any(axis=1)
         return ok
 
     def update(self, q: dict, step: int, count_failures: bool = True) -> None:
+        grounded = (q["feet_contact"] & get_mode(self.mode).stance_feet).any(axis=1)
+        self.airborne_steps = np.where(grounded, 0, self.airborne_steps + 1)
         touching = q["trunk_contact"] | (q["limb_contacts"] > 0)
         if count_failures:
             new = touching & ~self.failed
