@@ -96,3 +96,23 @@ def test_a_fall_and_a_recovery_are_events(sim):
     for _ in range(25):
         kinds += [e.kind for e in sim.step([0, 0, 0]).events]
     assert "recovery" in kinds
+
+
+def test_a_robot_left_lying_is_put_back_on_its_feet(sim):
+    """No policy gets up from its back, so after AUTO_RESET_S lying the app resets it."""
+    from tumbler_app.app.simulation import AUTO_RESET_S
+    sim.set_mode("quad")
+    sim.step([0, 0, 0])
+    sim.data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)   # upside down
+    sim.data.qpos[2] = 0.2
+    events = []
+    for _ in range(int(AUTO_RESET_S / 0.02) - 10):
+        events += sim.step([0, 0, 0]).events
+    assert "fall" in [e.kind for e in events] and "reset" not in [e.kind for e in events]
+    for _ in range(20):
+        events += sim.step([0, 0, 0]).events
+    resets = [e for e in events if e.kind == "reset"]
+    assert len(resets) == 1 and resets[0].data["reason"] == f"lay fallen for {AUTO_RESET_S:g} s"
+    for _ in range(25):
+        report = sim.step([0, 0, 0])
+    assert report.upright and 0.2 < sim.data.qpos[2] < 0.4

@@ -24,6 +24,9 @@ COMMAND_LOW = np.array([-1.0, -1.0, -1.0])
 COMMAND_HIGH = np.array([1.0, 1.0, 1.0])
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
 QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
+# No shipped policy gets up from its side or back (recovery suite: 0.00 for all three), so a
+# robot left lying after a fall is put back on its feet rather than left for the user to notice.
+AUTO_RESET_S = 3.0
 
 
 def clamp_command(command) -> np.ndarray:
@@ -96,6 +99,7 @@ class LiveSimulation:
         self._warnings_seen = self._bad_state_warnings()
         self._fallen = None      # unknown until the first step measures it
         self._fell = False
+        self._lying_since = None
         self._emit("reset", f"reset ({reason})", reason=reason)
 
     def set_mode(self, mode: str) -> None:
@@ -203,6 +207,16 @@ class LiveSimulation:
             self._fell = False
             self._emit("recovery", "upright again")
         self._fallen = fallen
+        # lying = out of the mode's stance and not on four feet (a bipedal robot down on four feet
+        # can rear up), for AUTO_RESET_S without a break; this also catches a fall that a mode
+        # switch started, which is no "fall" event (set_mode)
+        lying = fallen and not (np.all(truth.feet_contact) and not truth.trunk_contact)
+        if not lying:
+            self._lying_since = None
+        elif self._lying_since is None:
+            self._lying_since = self.sim_time
+        elif self.sim_time - self._lying_since >= AUTO_RESET_S:
+            self.reset(f"lay fallen for {AUTO_RESET_S:g} s")
 
     def _emit(self, kind: str, text: str, **data) -> None:
         self._events.append(Event(kind, text, self.step_count, self.sim_time, data))
