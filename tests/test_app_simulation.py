@@ -81,11 +81,16 @@ def test_terrain_change_rebuilds_the_model_and_resets(sim):
     assert [e.kind for e in report.events][-2:] == ["reset", "terrain"]
 
 
-def test_a_fall_and_a_recovery_are_events(sim):
+def turn_upside_down(sim) -> None:
+    """A standing quadruped, then on its back 0.2 m up."""
     sim.set_mode("quad")
     sim.step([0, 0, 0])
-    sim.data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)   # upside down
+    sim.data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)
     sim.data.qpos[2] = 0.2
+
+
+def test_a_fall_and_a_recovery_are_events(sim):
+    turn_upside_down(sim)
     kinds = []
     for _ in range(10):
         kinds += [e.kind for e in sim.step([0, 0, 0]).events]
@@ -101,10 +106,7 @@ def test_a_fall_and_a_recovery_are_events(sim):
 def test_a_robot_left_lying_is_put_back_on_its_feet(sim):
     """No policy gets up from its back, so after AUTO_RESET_S lying the app resets it."""
     from tumbler_app.app.simulation import AUTO_RESET_S
-    sim.set_mode("quad")
-    sim.step([0, 0, 0])
-    sim.data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)   # upside down
-    sim.data.qpos[2] = 0.2
+    turn_upside_down(sim)
     events = []
     for _ in range(int(AUTO_RESET_S / 0.02) - 10):
         events += sim.step([0, 0, 0]).events
