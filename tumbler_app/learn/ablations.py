@@ -20,7 +20,7 @@ VARIANTS = {"tumbler": "none", "vanilla": "vanilla", "no-r3": "no-r3", "no-r5": 
 
 def add_ablations_args(p) -> None:
     p.add_argument("--mode", default="quad", choices=("hind", "front", "quad"))
-    p.add_argument("--iterations", type=int, default=70, help="budget of every run (default 70)")
+    p.add_argument("--iterations", type=int, default=60, help="budget of every run (default 60, as shipped)")
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--terrain", default="uneven4", help="training terrain of every run (default uneven4)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
