@@ -29,6 +29,11 @@ QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
 AUTO_RESET_S = 3.0
 
 
+def _on_four_feet(truth) -> bool:
+    """All four feet on the ground and the trunk off it: down from two legs, not fallen over."""
+    return bool(np.all(truth.feet_contact) and not truth.trunk_contact)
+
+
 def clamp_command(command) -> np.ndarray:
     """Commands from the UI, clamped to the trained ranges; NaN becomes 0."""
     c = np.nan_to_num(np.asarray(command, dtype=float).reshape(3), nan=0.0)
@@ -201,7 +206,7 @@ class LiveSimulation:
         fallen = bool(truth.fallen)
         if self._fallen is False and fallen:
             self._fell = True
-            on_four_feet = bool(np.all(truth.feet_contact) and not truth.trunk_contact)
+            on_four_feet = _on_four_feet(truth)
             self._emit("fall", "dropped onto four legs" if on_four_feet else "fell")
         elif self._fell and truth.upright:
             self._fell = False
@@ -210,7 +215,7 @@ class LiveSimulation:
         # lying = out of the mode's stance and not on four feet (a bipedal robot down on four feet
         # can rear up), for AUTO_RESET_S without a break; this also catches a fall that a mode
         # switch started, which is no "fall" event (set_mode)
-        lying = fallen and not (np.all(truth.feet_contact) and not truth.trunk_contact)
+        lying = fallen and not _on_four_feet(truth)
         if not lying:
             self._lying_since = None
         elif self._lying_since is None:
@@ -243,4 +248,4 @@ class LiveSimulation:
             theta_estimate=float(balance.vhip_angle(c_est_world)), theta_true=float(truth.theta),
             handle_estimate=float(balance.cart_table_handle(c_est_world)), handle_true=float(truth.handle),
             upright=bool(truth.upright), fallen=bool(truth.fallen),
-            on_four_feet=bool(np.all(truth.feet_contact) and not truth.trunk_contact), markers=markers, events=self.take_events())
+            on_four_feet=_on_four_feet(truth), markers=markers, events=self.take_events())

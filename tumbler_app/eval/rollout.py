@@ -61,7 +61,8 @@ class PostureTracker:
         return ok
 
     def update(self, q: dict, step: int, count_failures: bool = True) -> None:
-        grounded = (q["feet_contact"] & get_mode(self.mode).stance_feet).any(axis=1)
+        m = get_mode(self.mode)
+        grounded = (q["feet_contact"] & m.stance_feet).any(axis=1)
         self.airborne_steps = np.where(grounded, 0, self.airborne_steps + 1)
         touching = q["trunk_contact"] | (q["limb_contacts"] > 0)
         if count_failures:
@@ -72,7 +73,6 @@ class PostureTracker:
         first = st & (self.stand_step < 0)
         self.stand_step[first] = step
         after = self.stand_step >= 0
-        m = get_mode(self.mode)
         lifted_up = ~(q["feet_contact"] & m.lifted).any(axis=1)
         self.steps_since_stand += after
         self.lifted_up_steps += after & lifted_up

@@ -30,11 +30,11 @@ def add_ablations_args(p) -> None:
     p.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
 
 
-def train_command(args, variant: str, seed: int) -> list:
-    return ["tumbler", "train", "--mode", args.mode, "--ablation", VARIANTS[variant], "--seed", str(seed),
+def train_args(args, run_dir: Path, variant: str, seed: int) -> list:
+    """The `tumbler train` arguments of one run (also written into its model card)."""
+    return ["train", "--mode", args.mode, "--ablation", VARIANTS[variant], "--seed", str(seed),
             "--iterations", str(args.iterations), "--num-envs", str(args.num_envs), "--terrain", args.terrain,
-            "--precision", args.precision,
-            "--run-dir", str(Path(args.runs) / f"{variant}_s{seed}")]
+            "--precision", args.precision, "--run-dir", str(run_dir)]
 
 
 def run_ablations(args) -> int:
@@ -48,14 +48,15 @@ def run_ablations(args) -> int:
             if (dest / f"{name}.pt").is_file():
                 print(f"{name}: shipped already, kept")
                 continue
-            cmd = train_command(args, variant, seed)
-            run_dir = Path(cmd[-1])
+            run_dir = Path(args.runs) / name
+            train = train_args(args, run_dir, variant, seed)
             resume = ["--resume"] if (run_dir / "run.json").is_file() else []
-            print(f"{name}: {shlex.join(cmd + resume)}", flush=True)
+            print(f"{name}: tumbler {shlex.join(train + resume)}", flush=True)
             # a child process per run: each starts from a clean torch / MuJoCo state
-            done = subprocess.run([sys.executable, "-m", "tumbler_app.cli", *cmd[1:], *resume])
+            done = subprocess.run([sys.executable, "-m", "tumbler_app.cli", *train, *resume])
             if done.returncode != 0:
                 raise ValueError(f"{name}: training exited with {done.returncode}; see above")
-            shipped = ship(run_dir / f"model_{args.iterations}.pt", dest / f"{name}.pt", shlex.join(cmd))
+            shipped = ship(run_dir / f"model_{args.iterations}.pt", dest / f"{name}.pt",
+                           f"tumbler {shlex.join(train)}")
             print(f"{name}: shipped {shipped}", flush=True)
     return 0
