@@ -229,3 +229,23 @@ def test_lifted_foot_down_after_standing_ends_a_bipedal_episode():
         _, _, d, ex = env.step(torch.zeros(16, 12))
         ended |= d & ~ex["time_outs"]
     assert not ended.any() and not env.has_stood.any()
+
+
+def test_tilted_biped_starts_of_quad_envs_rest_on_their_feet():
+    # Quad envs practise coming down from part-way up: every tilt starts with its lowest foot
+    # just above the ground and nothing else touching, whatever the fraction.
+    env = make(mode="quad", num_envs=64, reset_shares=(0.0, 1.0, 0.0), biped_tilt=(0.3, 1.0),
+               pushes=False, randomize=False, noise=False)
+    q = env._measure()
+    np.testing.assert_allclose(q["feet_height"].min(axis=1), 0.02, atol=1e-6)
+    assert q["limb_contacts"].sum() == 0 and not q["trunk_contact"].any()
+    nose_up = q["rot"][:, 2, 0]               # world-z component of the body x axis
+    assert nose_up.max() > 0.9 and nose_up.min() < -0.9          # full hind and front stances
+    assert ((np.abs(nose_up) > 0.3) & (np.abs(nose_up) < 0.8)).any()   # and part-way tilts
+
+
+def test_biped_tilt_is_validated():
+    with pytest.raises(ValueError, match="biped_tilt"):
+        make(mode="quad", biped_tilt=(0.0, 1.0))
+    with pytest.raises(ValueError, match="biped_tilt"):
+        make(mode="quad", biped_tilt=(0.8, 0.5))

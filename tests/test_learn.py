@@ -347,6 +347,12 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         parse("--mode", "moonwalk")
     with pytest.raises(UsageError, match="--init"):
         resolve_settings(parse("--init", str(tmp_path / "none.pt"), "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match="summing to 1"):
+        resolve_settings(parse("--reset-shares", "0.5", "0.5", "0.5", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match="0 < LO <= HI <= 1"):
+        resolve_settings(parse("--mode", "quad", "--biped-tilt", "0.9", "0.2", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match="quad only"):
+        resolve_settings(parse("--mode", "hind", "--biped-tilt", "0.3", "1", "--run-dir", str(tmp_path / "r")))
 
 
 def test_entropy_bonus_per_mode_and_action_std_override(tmp_path):
@@ -386,6 +392,21 @@ def test_short_training_on_the_real_env(tmp_path, capsys):
     assert any(p.name.startswith("events.out.tfevents") for p in run_dir.iterdir())
     # a fresh run into a dir with checkpoints is refused rather than overwriting them
     assert run_train(parse(*common, "--iterations", "3")) == 2
+
+
+def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
+    pytest.importorskip("tumbler_app.sim.env")
+    run_dir = tmp_path / "quad"
+    common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
+    starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0"]
+    assert run_train(parse(*common, *starts, "--iterations", "1")) == 0
+    stored = json.loads((run_dir / "run.json").read_text())
+    assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
+    assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]
+    resumed = resolve_settings(parse(*common, "--iterations", "2", "--resume"))
+    assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
+    with pytest.raises(UsageError, match="keeps its settings"):
+        resolve_settings(parse(*common, "--iterations", "2", "--resume", "--biped-tilt", "0.5", "1.0"))
 
 
 def test_ablations_command_trains_and_ships_each_variant(tmp_path):

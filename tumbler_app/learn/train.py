@@ -62,6 +62,12 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
                         help="start from another run's weights (policy file or model_*.pt), e.g. quad -> hind")
     parser.add_argument("--entropy-coef", type=float, default=None,
                         help="PPO entropy bonus (default 0.01 on four legs, 0.003 on two; a resumed run keeps its own)")
+    parser.add_argument("--reset-shares", type=float, nargs=3, metavar=("QUAD", "OWN", "FALLEN"), default=None,
+                        help="episode starts: shares of quadruped stance, the mode's own stance (for quad: a "
+                             "hind or front stance) and fallen poses (default: the mode's; a resumed run keeps its own)")
+    parser.add_argument("--biped-tilt", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                        help="quad only: the bipedal starts are tilted a fraction U(LO, HI) of the full stance, "
+                             "so coming down is practised from every height (default 1 1: full stance only)")
     parser.add_argument("--action-std", type=float, default=None,
                         help="set the policy's action noise std at the start (e.g. narrower after --init)")
 
@@ -94,6 +100,17 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     action_std = getattr(args, "action_std", None)
     if action_std is not None and not 0.0 < action_std <= 3.0:
         raise UsageError(f"--action-std must lie in (0, 3], got {action_std}")
+    starts = {"reset_shares": getattr(args, "reset_shares", None), "biped_tilt": getattr(args, "biped_tilt", None)}
+    if starts["reset_shares"] is not None:
+        shares = starts["reset_shares"]
+        if min(shares) < 0 or abs(sum(shares) - 1.0) > 1e-6:
+            raise UsageError(f"--reset-shares must be three non-negative numbers summing to 1, got {shares}")
+    if starts["biped_tilt"] is not None:
+        lo, hi = starts["biped_tilt"]
+        if not 0.0 < lo <= hi <= 1.0:
+            raise UsageError(f"--biped-tilt needs 0 < LO <= HI <= 1, got {lo} {hi}")
+        if (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
+            raise UsageError("--biped-tilt applies to --mode quad only (its bipedal starts)")
     if args.resume and args.init is not None:
         raise UsageError("--resume continues a run from its own checkpoint; it cannot be combined with --init")
 
@@ -119,6 +136,11 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings["precision"] = precision or stored.get("precision", "fp32")
         # runs from before the option trained with the authors' 0.01
         settings["entropy_coef"] = entropy if entropy is not None else stored.get("entropy_coef", 0.01)
+        for key, value in starts.items():
+            if value is not None and list(value) != stored.get(key):
+                raise UsageError(f"--{key.replace('_', '-')} differs from the run's {stored.get(key)}; "
+                                 f"a resumed run keeps its settings")
+            settings[key] = stored.get(key)
         settings["checkpoint"] = newest_checkpoint(settings["run_dir"])
         if settings["checkpoint"] is None:
             raise UsageError(f"{settings['run_dir']} holds no model_*.pt checkpoint to resume from")
@@ -132,6 +154,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings["mode"], settings["ablation"] = mode, ablation
         settings["precision"] = precision or "fp32"
         settings["entropy_coef"] = entropy if entropy is not None else ENTROPY_COEF[mode]
+        settings.update({k: list(v) if v is not None else None for k, v in starts.items()})
     return settings
 
 
@@ -151,7 +174,9 @@ def make_env(settings: dict, seed: int):
     except ImportError as exc:
         raise UsageError(f"the training environment is not available ({exc})") from None
     config = EnvConfig(mode=settings["mode"], num_envs=settings["num_envs"], terrain=settings["terrain"], seed=seed,
-                       threads=settings["threads"], ablation=env_ablation(settings["ablation"]))
+                       threads=settings["threads"], ablation=env_ablation(settings["ablation"]),
+                       reset_shares=tuple(settings["reset_shares"]) if settings.get("reset_shares") else None,
+                       biped_tilt=tuple(settings["biped_tilt"]) if settings.get("biped_tilt") else (1.0, 1.0))
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)
@@ -238,6 +263,7 @@ def _train(settings: dict) -> int:
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
     run_meta.update(iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"],
+                    reset_shares=settings.get("reset_shares"), biped_tilt=settings.get("biped_tilt"),
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None)
     if settings["resume"]:

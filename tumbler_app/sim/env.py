@@ -68,6 +68,8 @@ class EnvConfig:
     zero_command_below: float = 0.2        # linear commands with norm < 0.2 are zeroed (authors)
     reset_shares: tuple | None = None      # quadruped stance, this mode's stance, fallen pose;
                                            # None: RESET_SHARES of the mode
+    biped_tilt: tuple = (1.0, 1.0)         # quad envs' bipedal starts: fraction of the full stance
+                                           # tilt, U(lo, hi) (see _tilted_biped_states)
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
     terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
@@ -83,6 +85,9 @@ class EnvConfig:
             raise ValueError(f"threads must be positive, got {self.threads!r}")
         if self.reset_shares is not None and (abs(sum(self.reset_shares) - 1.0) > 1e-6 or min(self.reset_shares) < 0):
             raise ValueError(f"reset_shares must be non-negative and sum to 1, got {self.reset_shares}")
+        lo, hi = self.biped_tilt
+        if not 0.0 < lo <= hi <= 1.0:
+            raise ValueError(f"biped_tilt must satisfy 0 < lo <= hi <= 1, got {self.biped_tilt}")
         if not 0 <= self.latency_substeps[0] <= self.latency_substeps[1] <= 2 * SUBSTEPS:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
         scales_for(self.mode, self.ablation)
@@ -379,11 +384,17 @@ class TumblerEnv:
         states = np.empty((len(rows), self.physics.nstate))
         quad, own, fallen = rows[kind == 0], rows[kind == 1], rows[kind == 2]
         states[kind == 0] = self._stance_states(quad, "quad")
-        own_mode = self.mode.name if self.mode.name != "quad" else None
-        states[kind == 1] = self._stance_states(own, own_mode)
+        tilted = self.mode.name == "quad" and cfg.biped_tilt != (1.0, 1.0)
+        if tilted:
+            states[kind == 1] = self._tilted_biped_states(own)
+        else:
+            own_mode = self.mode.name if self.mode.name != "quad" else None
+            states[kind == 1] = self._stance_states(own, own_mode)
         states[kind == 2] = self._fallen_states(fallen)
         self.physics.state[rows] = states
         self.physics.refresh_sensors(rows)
+        if tilted and len(own):
+            self._lower_onto_feet(own)
         self.grace_steps[rows] = 0
         self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)
@@ -428,6 +439,42 @@ class TumblerEnv:
         st[:, self.base_qpos[3:7]] = quat
         st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
         return st
+
+    def _tilted_biped_states(self, rows: np.ndarray) -> np.ndarray:
+        """Quad envs' bipedal starts part of the way up: a fraction f ~ U(biped_tilt) of the hind
+        or front stance's pitch, with the joints blended from the quadruped pose to the stance
+        pose by the same fraction (that keeps the stance legs roughly vertical in the world), so
+        coming down is practised from every tilt, not only from the full stance.  Measured: with
+        full-tilt starts only, the quad policy never learned to come down from the front stance
+        (front->quad 0.00).  The base height is set afterwards by _lower_onto_feet."""
+        k = len(rows)
+        st = np.tile(self.physics.state[0] * 0.0, (k, 1))
+        if k == 0:
+            return st
+        xy, yaw = self._spawn_xy_yaw(k)
+        biped = [MODES["hind"], MODES["front"]]
+        pick = self.rng.integers(0, 2, k)
+        f = self.rng.uniform(*self.config.biped_tilt, k)
+        pitch = f * np.array([biped[p].stance_pitch for p in pick])
+        stance = np.array([biped[p].stance_pose for p in pick])
+        pose = (1 - f[:, None]) * self.q_default + f[:, None] * stance
+        pose = pose * self.rng.uniform(0.9, 1.1, (k, 12))
+        st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
+        # a provisional height; _lower_onto_feet sets the real one once the feet are known
+        position, quat = place_on_ground(self.ground, xy[:, 0], xy[:, 1], np.full(k, 0.6),
+                                         quat_yaw_pitch_roll(yaw, pitch, np.zeros(k)))
+        st[:, self.base_qpos[0:3]] = position
+        st[:, self.base_qpos[3:7]] = quat
+        st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
+        return st
+
+    def _lower_onto_feet(self, rows: np.ndarray, clearance: float = 0.02) -> None:
+        """Move the bases of `rows` down (or up) until their lowest foot is `clearance` above the
+        ground, then recompute their sensors."""
+        feet = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)
+        lowest = (feet[:, :, 2] - self.ground(feet[:, :, 0], feet[:, :, 1])).min(axis=1)
+        self.physics.state[rows, self.base_qpos[2]] -= lowest - clearance
+        self.physics.refresh_sensors(rows)
 
     def _fallen_states(self, rows: np.ndarray) -> np.ndarray:
         """Lying on a side (roll +-90 deg) or on the back (roll 180 deg), random yaw and joints."""
