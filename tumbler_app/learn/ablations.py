@@ -1,8 +1,13 @@
 """`tumbler ablations`: train and ship the evaluation's ablation checkpoints (Fig. 1d / 7).
 
 TumblerNet, vanilla PPO, without r3 and without r5, for each seed, every run at the same budget
-(--iterations PPO iterations of 1024 envs x 24 steps), quadruped mode on uneven4 ground by default:
-the suite compares them on uneven4 / uneven8, and the authors train on rough ground too.
+(--iterations PPO iterations of 1024 envs x 24 steps), quadruped mode on flat ground by default,
+as the paper trains; the suite then compares them on uneven4 / uneven8.
+
+The budget, 350 iterations (8.6 M samples), is the one at which quad.pt walks (0.92 m/s at a 0.8 m/s
+command).  Shorter budgets measure standing, not walking: at 60 and 150 iterations on uneven4 the
+TumblerNet run's mean forward velocity was 0.002 and 0.008 m/s, and at 250 on flat ground 0.025 m/s
+(seed 1; its velocity-tracking term was just starting to rise, ~50 iterations behind quad.pt's run).
 Each run is shipped to <dest>/<variant>_s<seed>.pt with its model card; files already there are
 kept, and a run an interruption stopped is resumed.  Measure them afterwards with
 `tumbler eval --suite ablation --mode quad --update-card`."""
@@ -20,9 +25,9 @@ VARIANTS = {"tumbler": "none", "vanilla": "vanilla", "no-r3": "no-r3", "no-r5": 
 
 def add_ablations_args(p) -> None:
     p.add_argument("--mode", default="quad", choices=("hind", "front", "quad"))
-    p.add_argument("--iterations", type=int, default=60, help="budget of every run (default 60, as shipped)")
+    p.add_argument("--iterations", type=int, default=350, help="budget of every run (default 350, the budget at which quad.pt walks)")
     p.add_argument("--num-envs", type=int, default=1024)
-    p.add_argument("--terrain", default="uneven4", help="training terrain of every run (default uneven4)")
+    p.add_argument("--terrain", default="plane", help="training terrain of every run (default plane, as in the paper)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--runs", default="runs/ablation", help="training run folders")
