@@ -37,6 +37,25 @@ def test_paper_suite_tells_a_trained_walker_from_random_weights(tmp_path):
     assert (tmp_path / "results" / "paper_quad.png").stat().st_size > 1000
 
 
+@pytest.mark.skipif(not SHIPPED_QUAD.is_file(), reason="no shipped quad policy")
+def test_come_down_suite_tells_the_shipped_quad_policy_from_random_weights():
+    """From half-way-up bipedal stances the shipped quad policy lands on four feet (measured 1.00
+    on front and hind at tilt 0.6 with 100 agents); a random network falls onto its hips."""
+    from tumbler_app.eval.survival import come_down
+    from tumbler_app.learn.checkpoint import load_policy
+
+    trained = come_down(load_policy(SHIPPED_QUAD), agents=20, tilts=(0.6,))["rates"]
+    assert trained["front"]["0.6"] >= 0.8 and trained["hind"]["0.6"] >= 0.8
+
+
+def test_come_down_suite_fails_a_random_network(tmp_path):
+    from tumbler_app.eval.survival import come_down
+    from tumbler_app.learn.checkpoint import load_policy
+
+    untrained = come_down(load_policy(write_untrained_checkpoint(tmp_path, "quad")), agents=20, tilts=(0.6,))
+    assert untrained["rates"]["front"]["0.6"] <= 0.3
+
+
 def test_ablation_suite_writes_each_files_own_card(tmp_path):
     folder = tmp_path / "ablation"
     folder.mkdir()
@@ -61,6 +80,7 @@ def test_ablation_suite_writes_each_files_own_card(tmp_path):
     (["--suite", "survival", "--mode", "front"], "'quad' policy, but --mode is 'front'"),
     (["--suite", "survival", "--mode", "quad", "--agents", "0"], "--agents must be positive"),
     (["--suite", "ablation", "--mode", "quad", "--ablation-dir", "nowhere"], "no ablation checkpoints"),
+    (["--suite", "comedown", "--mode", "hind"], "use --mode quad"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
     ckpt = write_untrained_checkpoint(tmp_path, "quad")

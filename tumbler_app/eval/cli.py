@@ -5,7 +5,7 @@ import json
 import time
 from pathlib import Path
 
-SUITES = ("survival", "transitions", "recovery", "paper", "push", "estimator", "ablation")
+SUITES = ("survival", "transitions", "recovery", "comedown", "paper", "push", "estimator", "ablation")
 ABLATION_VARIANTS = ("tumbler", "vanilla", "no-r3", "no-r5")
 
 
@@ -68,6 +68,11 @@ def run_eval(args) -> int:
                 if (Path(args.checkpoints) / f"{m}.pt").exists()}
         result = survival.transitions(pols, args.agents, args.seed)
         result["missing"] = sorted({"quad", "hind", "front"} - set(pols))
+    elif args.suite == "comedown":
+        if args.mode != "quad":
+            raise ValueError("--suite comedown measures the quad policy coming down from bipedal stances; "
+                             "use --mode quad")
+        result = survival.come_down(_load(ckpt, "quad"), args.agents, args.seed)
     elif args.suite == "paper":
         result = paper.paper_suite(_load(ckpt, args.mode), args.mode, ckpt, args.agents, args.steps, args.repeats,
                                    terrains, args.seed)

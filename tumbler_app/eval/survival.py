@@ -1,4 +1,5 @@
-"""Issue 3's bars: survival, transitions and recovery of the shipped policies.
+"""Issue 3's bars: survival, transitions and recovery of the shipped policies, and how the quad
+policy comes down from bipedal stances (come_down: what front->quad depends on).
 
 survival: 100 agents, flat ground, 20 s (1000 steps), commands resampled every 5 s uniformly in
 vx, vy, yaw rate in [-0.5, 0.5], 0.5 m/s kicks from random directions every 4 s, domain
@@ -115,3 +116,27 @@ def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit
     ok = track.stand_step >= 0
     return {"suite": "recovery", "mode": mode, "agents": agents, "recovered_rate": float(ok.mean()),
             "mean_time_s": float((track.stand_step[ok] * CONTROL_DT).mean()) if ok.any() else None}
+
+
+COME_DOWN_TILTS = (0.4, 0.6, 0.8, 1.0)
+
+
+def come_down(policy, agents: int = 100, seed: int = 0, tilts=COME_DOWN_TILTS, seconds: float = 3.0) -> dict:
+    """The quad policy from static hind and front stances tilted a fraction of the way up (half the
+    agents each, zero command): the rate on four feet at the end with no trunk / thigh / calf
+    contact on the way, per stance and tilt.  Tilt 1.0 is the full stance the bipedal policies hold."""
+    rates = {"hind": {}, "front": {}}
+    for f in tilts:
+        env = eval_env("quad", agents, seed=seed, start="stance", seconds=seconds, biped_tilt=(f, f))
+        nose_down = env.measure()["rot"][:, 2, 0] < 0          # body x axis pointing down: front stance
+        env.set_commands(np.arange(agents), np.zeros((agents, 3)))
+        run = Runner(env, policy)
+        track = PostureTracker("quad", agents)
+        for t in range(int(seconds / CONTROL_DT)):
+            q = run.step()
+            track.update(q, t)
+        ok = ~track.failed & track.standing(q)
+        for name, rows in (("hind", ~nose_down), ("front", nose_down)):
+            rates[name][f"{f:g}"] = float(ok[rows].mean()) if rows.any() else None
+        env.close()
+    return {"suite": "comedown", "mode": "quad", "agents": agents, "seconds": seconds, "rates": rates}
