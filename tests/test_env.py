@@ -249,3 +249,13 @@ def test_biped_tilt_is_validated():
         make(mode="quad", biped_tilt=(0.0, 1.0))
     with pytest.raises(ValueError, match="biped_tilt"):
         make(mode="quad", biped_tilt=(0.8, 0.5))
+
+
+def test_fallen_tilt_rolls_the_fallen_starts_only_part_of_the_way():
+    full = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False, randomize=False)
+    part = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False, randomize=False, fallen_tilt=(0.2, 0.3))
+    up_full, up_part = full._measure()["rot"][:, 2, 2], part._measure()["rot"][:, 2, 2]   # body z . world z
+    assert (up_full < 0.6).all()              # on a side (~0) or on the back (~-1)
+    assert (up_part > 0.25).all()             # at most 0.3 x 180 deg + 0.3 rad of roll, 0.3 rad of pitch
+    with pytest.raises(ValueError, match="fallen_tilt"):
+        make(mode="hind", fallen_tilt=(0.5, 1.5))

@@ -351,6 +351,8 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         resolve_settings(parse("--reset-shares", "0.5", "0.5", "0.5", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="0 < LO <= HI <= 1"):
         resolve_settings(parse("--mode", "quad", "--biped-tilt", "0.9", "0.2", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match="--fallen-tilt needs 0 < LO <= HI <= 1"):
+        resolve_settings(parse("--fallen-tilt", "0", "1", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="quad only"):
         resolve_settings(parse("--mode", "hind", "--biped-tilt", "0.3", "1", "--run-dir", str(tmp_path / "r")))
 
@@ -398,11 +400,12 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     pytest.importorskip("tumbler_app.sim.env")
     run_dir = tmp_path / "quad"
     common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
-    starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0"]
+    starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0", "--fallen-tilt", "0.5", "1.0"]
     assert run_train(parse(*common, *starts, "--iterations", "1")) == 0
     stored = json.loads((run_dir / "run.json").read_text())
     assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
     assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]
+    assert stored["fallen_tilt"] == [0.5, 1.0] and stored["env_cfg"]["fallen_tilt"] == [0.5, 1.0]
     resumed = resolve_settings(parse(*common, "--iterations", "2", "--resume"))
     assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
     with pytest.raises(UsageError, match="keeps its settings"):

@@ -28,6 +28,8 @@ from tumbler_app.learn.runner import TumblerRunner, list_checkpoints, newest_che
 DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ablation": "none", "beta": 0.5,
             "terrain": "plane"}
 RUN_FILE = "run.json"
+# Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
+START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt")
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
 FIXED_ON_RESUME = ("mode", "ablation", "beta", "num_envs", "terrain", "seed")
 
@@ -68,6 +70,9 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--biped-tilt", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                         help="quad only: the bipedal starts are tilted a fraction U(LO, HI) of the full stance, "
                              "so coming down is practised from every height (default 1 1: full stance only)")
+    parser.add_argument("--fallen-tilt", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                        help="the fallen starts are rolled a fraction U(LO, HI) of the way onto the side or back, "
+                             "so getting up is practised from every roll (default 1 1: fully fallen only)")
     parser.add_argument("--action-std", type=float, default=None,
                         help="set the policy's action noise std at the start (e.g. narrower after --init)")
 
@@ -100,15 +105,15 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     action_std = getattr(args, "action_std", None)
     if action_std is not None and not 0.0 < action_std <= 3.0:
         raise UsageError(f"--action-std must lie in (0, 3], got {action_std}")
-    starts = {"reset_shares": getattr(args, "reset_shares", None), "biped_tilt": getattr(args, "biped_tilt", None)}
+    starts = {k: getattr(args, k, None) for k in START_SETTINGS}
     if starts["reset_shares"] is not None:
         shares = starts["reset_shares"]
         if min(shares) < 0 or abs(sum(shares) - 1.0) > 1e-6:
             raise UsageError(f"--reset-shares must be three non-negative numbers summing to 1, got {shares}")
+    for key in ("biped_tilt", "fallen_tilt"):
+        if starts[key] is not None and not 0.0 < starts[key][0] <= starts[key][1] <= 1.0:
+            raise UsageError(f"--{key.replace('_', '-')} needs 0 < LO <= HI <= 1, got {starts[key][0]} {starts[key][1]}")
     if starts["biped_tilt"] is not None:
-        lo, hi = starts["biped_tilt"]
-        if not 0.0 < lo <= hi <= 1.0:
-            raise UsageError(f"--biped-tilt needs 0 < LO <= HI <= 1, got {lo} {hi}")
         if (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
             raise UsageError("--biped-tilt applies to --mode quad only (its bipedal starts)")
     if args.resume and args.init is not None:
@@ -176,7 +181,8 @@ def make_env(settings: dict, seed: int):
     config = EnvConfig(mode=settings["mode"], num_envs=settings["num_envs"], terrain=settings["terrain"], seed=seed,
                        threads=settings["threads"], ablation=env_ablation(settings["ablation"]),
                        reset_shares=tuple(settings["reset_shares"]) if settings.get("reset_shares") else None,
-                       biped_tilt=tuple(settings["biped_tilt"]) if settings.get("biped_tilt") else (1.0, 1.0))
+                       biped_tilt=tuple(settings.get("biped_tilt") or (1.0, 1.0)),
+                       fallen_tilt=tuple(settings.get("fallen_tilt") or (1.0, 1.0)))
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)
@@ -263,7 +269,7 @@ def _train(settings: dict) -> int:
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
     run_meta.update(iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"],
-                    reset_shares=settings.get("reset_shares"), biped_tilt=settings.get("biped_tilt"),
+                    **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None)
     if settings["resume"]:

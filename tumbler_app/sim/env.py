@@ -70,6 +70,8 @@ class EnvConfig:
                                            # None: RESET_SHARES of the mode
     biped_tilt: tuple = (1.0, 1.0)         # quad envs' bipedal starts: fraction of the full stance
                                            # tilt, U(lo, hi) (see _tilted_biped_states)
+    fallen_tilt: tuple = (1.0, 1.0)        # fallen starts: fraction of the roll onto the side / back,
+                                           # U(lo, hi) (see _fallen_states)
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
     terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
@@ -85,9 +87,10 @@ class EnvConfig:
             raise ValueError(f"threads must be positive, got {self.threads!r}")
         if self.reset_shares is not None and (abs(sum(self.reset_shares) - 1.0) > 1e-6 or min(self.reset_shares) < 0):
             raise ValueError(f"reset_shares must be non-negative and sum to 1, got {self.reset_shares}")
-        lo, hi = self.biped_tilt
-        if not 0.0 < lo <= hi <= 1.0:
-            raise ValueError(f"biped_tilt must satisfy 0 < lo <= hi <= 1, got {self.biped_tilt}")
+        for name in ("biped_tilt", "fallen_tilt"):
+            lo, hi = getattr(self, name)
+            if not 0.0 < lo <= hi <= 1.0:
+                raise ValueError(f"{name} must satisfy 0 < lo <= hi <= 1, got {getattr(self, name)}")
         if not 0 <= self.latency_substeps[0] <= self.latency_substeps[1] <= 2 * SUBSTEPS:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
         scales_for(self.mode, self.ablation)
@@ -477,13 +480,17 @@ class TumblerEnv:
         self.physics.refresh_sensors(rows)
 
     def _fallen_states(self, rows: np.ndarray) -> np.ndarray:
-        """Lying on a side (roll +-90 deg) or on the back (roll 180 deg), random yaw and joints."""
+        """Lying on a side (roll +-90 deg) or on the back (roll 180 deg), random yaw and joints; with
+        fallen_tilt below 1, rolled only a fraction U(lo, hi) of the way there, so that getting up
+        can be learned from small rolls first (as coming down was: see _tilted_biped_states)."""
         k = len(rows)
         st = np.tile(self.physics.state[0] * 0.0, (k, 1))
         if k == 0:
             return st
         xy, yaw = self._spawn_xy_yaw(k)
-        roll = self.rng.choice([np.pi / 2, -np.pi / 2, np.pi], k) + self.rng.uniform(-0.3, 0.3, k)
+        # drawn only when asked for, so the default starts keep their random stream
+        fraction = self.rng.uniform(*self.config.fallen_tilt, k) if self.config.fallen_tilt != (1.0, 1.0) else 1.0
+        roll = fraction * self.rng.choice([np.pi / 2, -np.pi / 2, np.pi], k) + self.rng.uniform(-0.3, 0.3, k)
         pitch = self.rng.uniform(-0.3, 0.3, k)
         pose = self.q_default + self.rng.uniform(-0.5, 0.5, (k, 12))
         st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
