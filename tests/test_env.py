@@ -259,3 +259,44 @@ def test_fallen_tilt_rolls_the_fallen_starts_only_part_of_the_way():
     assert (up_part > 0.25).all()             # at most 0.3 x 180 deg + 0.3 rad of roll, 0.3 rad of pitch
     with pytest.raises(ValueError, match="fallen_tilt"):
         make(mode="hind", fallen_tilt=(0.5, 1.5))
+
+
+def test_start_bank_starts_quad_episodes_from_recorded_states(tmp_path):
+    """Recorded states (here: hind stances after a few steps) come back as quad starts: the same
+    joints and height, moved to the spawn point, with the clock at zero; the share is honoured."""
+    from tumbler_app.sim.start_bank import save_start_bank
+    source = make(mode="hind", reset_shares=(0.0, 1.0, 0.0), pushes=False, randomize=False, noise=False)
+    for _ in range(5):
+        source.step(torch.zeros(16, 12))
+    recorded = source.physics.state.copy()
+    bank = save_start_bank(tmp_path / "bank.npz", recorded, np.array(["hind"] * 16), ["test"])
+    env = make(mode="quad", reset_shares=(0.0, 1.0, 0.0), start_bank=str(bank), start_bank_share=1.0,
+               pushes=False, randomize=False, noise=False)
+    st = env.physics.state
+    gap = np.abs(st[:, None, env.qadr] - recorded[None, :, env.qadr]).max(axis=2)
+    assert gap.min(axis=1).max() < 1e-12                  # every start is one of the recorded states
+    origin = recorded[gap.argmin(axis=1)]
+    np.testing.assert_allclose(st[:, env.base_qpos[2]], origin[:, source.base_qpos[2]])   # same height
+    np.testing.assert_allclose(st[:, env.base_qvel], origin[:, source.base_qvel])          # and motion
+    assert (st[:, 0] == 0).all() and (st[:, env.base_qpos[:2]] == 0).all()     # flat ground: spawn at 0, 0
+    half = make(mode="quad", num_envs=200, reset_shares=(0.0, 1.0, 0.0), start_bank=str(bank), start_bank_share=0.5,
+                pushes=False, randomize=False, noise=False)
+    from_bank = (np.abs(half.physics.state[:, None, half.qadr] - recorded[None, :, env.qadr]).max(axis=2)
+                 .min(axis=1) < 1e-12)
+    assert 0.35 < from_bank.mean() < 0.65
+
+
+def test_start_bank_refuses_bad_files_and_modes(tmp_path):
+    from tumbler_app.sim.start_bank import StartBankError, save_start_bank
+    env = make(mode="quad")
+    wrong = save_start_bank(tmp_path / "wrong.npz", np.zeros((4, env.physics.nstate + 1)), np.array(["hind"] * 4), [])
+    with pytest.raises(StartBankError, match=r"this model needs \(k, "):
+        make(mode="quad", start_bank=str(wrong))
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"not a zip file")
+    with pytest.raises(StartBankError, match="not a readable bank file"):
+        make(mode="quad", start_bank=str(corrupt))
+    with pytest.raises(StartBankError, match="no such file"):
+        make(mode="quad", start_bank=str(tmp_path / "missing.npz"))
+    with pytest.raises(ValueError, match="quad envs only"):
+        make(mode="hind", start_bank=str(wrong))

@@ -427,3 +427,36 @@ def test_ablations_command_trains_and_ships_each_variant(tmp_path):
     before = (tmp_path / "ablation" / "vanilla_s1.pt").stat().st_mtime_ns
     assert main(argv) == 0
     assert (tmp_path / "ablation" / "vanilla_s1.pt").stat().st_mtime_ns == before
+
+
+def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_path, monkeypatch):
+    """--handover-from records the shipped front policy walking (real rollouts) into the run dir:
+    front stances only, nose down; a resumed run reuses the file; bad sources are refused."""
+    pytest.importorskip("tumbler_app.sim.env")
+    from tumbler_app.learn import train
+    monkeypatch.setattr(train, "HANDOVER_AGENTS", 8)
+    front = os.path.join(os.path.dirname(__file__), "..", "checkpoints", "front.pt")
+    run_dir = tmp_path / "quad"
+    common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
+    assert run_train(parse(*common, "--handover-from", front, "--iterations", "1")) == 0
+    bank_file = run_dir / train.HANDOVER_BANK
+    with np.load(bank_file, allow_pickle=False) as bank:
+        states, modes = bank["states"], bank["modes"]
+    assert len(states) > 100 and set(modes) == {"front"}
+    env_quat = states[:, 4:8]                          # FULLPHYSICS: time, then the base qpos
+    from tumbler_app.sim.observations import quat_to_rot
+    nose = quat_to_rot(env_quat)[:, 2, 0]              # world-z of the body x axis
+    assert (nose < -0.5).all()                         # every recorded state stands on the front legs
+    stored = json.loads((run_dir / "run.json").read_text())
+    assert stored["handover_from"] == [front] and stored["env_cfg"]["start_bank"] == str(bank_file)
+    before = bank_file.stat().st_mtime_ns
+    assert run_train(parse(*common, "--iterations", "2", "--resume")) == 0
+    assert bank_file.stat().st_mtime_ns == before
+    with pytest.raises(UsageError, match="quad only"):
+        resolve_settings(parse("--mode", "hind", "--handover-from", front, "--run-dir", str(tmp_path / "h")))
+    with pytest.raises(UsageError, match="no such file"):
+        resolve_settings(parse("--mode", "quad", "--handover-from", str(tmp_path / "x.pt"),
+                               "--run-dir", str(tmp_path / "q")))
+    quad = os.path.join(os.path.dirname(__file__), "..", "checkpoints", "quad.pt")
+    assert run_train(parse("--mode", "quad", "--num-envs", "16", "--threads", "1", "--iterations", "1",
+                           "--handover-from", quad, "--run-dir", str(tmp_path / "q2"))) != 0

@@ -29,7 +29,9 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
             "terrain": "plane"}
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
-START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt")
+START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from")
+HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
+HANDOVER_AGENTS = 256                 # agents per recorded policy: ~6.9k states each, ~12 s
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
 FIXED_ON_RESUME = ("mode", "ablation", "beta", "num_envs", "terrain", "seed")
 
@@ -73,8 +75,17 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fallen-tilt", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                         help="the fallen starts are rolled a fraction U(LO, HI) of the way onto the side or back, "
                              "so getting up is practised from every roll (default 1 1: fully fallen only)")
+    parser.add_argument("--handover-from", type=Path, nargs="+", metavar="POLICY", default=None,
+                        help="quad only: record these hind / front policies walking and start half of the "
+                             "bipedal episodes from their states, so taking over mid-stride is practised "
+                             "(recorded once into the run dir)")
     parser.add_argument("--action-std", type=float, default=None,
                         help="set the policy's action noise std at the start (e.g. narrower after --init)")
+
+
+def _plain_list(values) -> list:
+    """A CLI list as run.json stores it (paths as strings)."""
+    return [str(x) if isinstance(x, Path) else x for x in values]
 
 
 def _read_run_file(run_dir: Path) -> dict:
@@ -113,9 +124,12 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     for key in ("biped_tilt", "fallen_tilt"):
         if starts[key] is not None and not 0.0 < starts[key][0] <= starts[key][1] <= 1.0:
             raise UsageError(f"--{key.replace('_', '-')} needs 0 < LO <= HI <= 1, got {starts[key][0]} {starts[key][1]}")
-    if starts["biped_tilt"] is not None:
-        if (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
-            raise UsageError("--biped-tilt applies to --mode quad only (its bipedal starts)")
+    for key in ("biped_tilt", "handover_from"):
+        if starts[key] is not None and (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
+            raise UsageError(f"--{key.replace('_', '-')} applies to --mode quad only (its bipedal starts)")
+    for source in starts["handover_from"] or []:
+        if not Path(source).is_file():
+            raise UsageError(f"--handover-from {source}: no such file")
     if args.resume and args.init is not None:
         raise UsageError("--resume continues a run from its own checkpoint; it cannot be combined with --init")
 
@@ -142,7 +156,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         # runs from before the option trained with the authors' 0.01
         settings["entropy_coef"] = entropy if entropy is not None else stored.get("entropy_coef", 0.01)
         for key, value in starts.items():
-            if value is not None and list(value) != stored.get(key):
+            if value is not None and _plain_list(value) != stored.get(key):
                 raise UsageError(f"--{key.replace('_', '-')} differs from the run's {stored.get(key)}; "
                                  f"a resumed run keeps its settings")
             settings[key] = stored.get(key)
@@ -159,7 +173,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings["mode"], settings["ablation"] = mode, ablation
         settings["precision"] = precision or "fp32"
         settings["entropy_coef"] = entropy if entropy is not None else ENTROPY_COEF[mode]
-        settings.update({k: list(v) if v is not None else None for k, v in starts.items()})
+        settings.update({k: _plain_list(v) if v is not None else None for k, v in starts.items()})
     return settings
 
 
@@ -182,7 +196,8 @@ def make_env(settings: dict, seed: int):
                        threads=settings["threads"], ablation=env_ablation(settings["ablation"]),
                        reset_shares=tuple(settings["reset_shares"]) if settings.get("reset_shares") else None,
                        biped_tilt=tuple(settings.get("biped_tilt") or (1.0, 1.0)),
-                       fallen_tilt=tuple(settings.get("fallen_tilt") or (1.0, 1.0)))
+                       fallen_tilt=tuple(settings.get("fallen_tilt") or (1.0, 1.0)),
+                       start_bank=str(settings["run_dir"] / HANDOVER_BANK) if settings.get("handover_from") else None)
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)
@@ -231,6 +246,19 @@ def build_model_card(run_dir: Path, run_meta: dict, train_cfg: dict) -> dict:
     }
 
 
+def _record_bank(settings: dict, seed: int) -> str:
+    from tumbler_app.learn.handover import record_handover_bank
+    started = time.monotonic()
+    try:
+        got = record_handover_bank(settings["handover_from"], settings["run_dir"] / HANDOVER_BANK,
+                                   agents=HANDOVER_AGENTS, seed=seed + 1000,
+                                   threads=settings["threads"])
+    except (CheckpointError, ValueError) as exc:
+        raise UsageError(f"--handover-from: {exc}") from None
+    counts = ", ".join(f"{n} {mode}" for mode, n in got["states"].items())
+    return f"handover bank: {counts} states recorded into {got['path']} in {time.monotonic() - started:.0f} s"
+
+
 def _header(settings: dict, runner: TumblerRunner, loaded: str) -> str:
     start = runner.current_learning_iteration
     return (f"tumbler train: mode {settings['mode']}, ablation {settings['ablation']}, beta {settings['beta']}, "
@@ -263,6 +291,8 @@ def _train(settings: dict) -> int:
     torch.manual_seed(seed)
     np.random.seed(seed)
 
+    if settings.get("handover_from") and not (run_dir / HANDOVER_BANK).is_file():
+        print(_record_bank(settings, seed), flush=True)
     env = make_env(settings, seed)
     train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
                              entropy_coef=settings["entropy_coef"])

@@ -25,6 +25,7 @@ from . import observations as ob
 from .modes import MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
 from .randomization import PRIVILEGED_DR_DIM, DomainRandomization, RandomizationRanges
 from .spawn import place_on_ground, quat_yaw_pitch_roll
+from .start_bank import draw_bank_states, load_start_bank
 
 CONTROL_DT = 0.02
 SUBSTEPS = 4
@@ -72,6 +73,8 @@ class EnvConfig:
                                            # tilt, U(lo, hi) (see _tilted_biped_states)
     fallen_tilt: tuple = (1.0, 1.0)        # fallen starts: fraction of the roll onto the side / back,
                                            # U(lo, hi) (see _fallen_states)
+    start_bank: str | None = None          # quad envs: .npz of recorded bipedal states (start_bank.py)
+    start_bank_share: float = 0.5          # the share of the bipedal starts drawn from it
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
     terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
@@ -93,6 +96,10 @@ class EnvConfig:
                 raise ValueError(f"{name} must satisfy 0 < lo <= hi <= 1, got {getattr(self, name)}")
         if not 0 <= self.latency_substeps[0] <= self.latency_substeps[1] <= 2 * SUBSTEPS:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
+        if self.start_bank is not None and self.mode != "quad":
+            raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
+        if not 0.0 <= self.start_bank_share <= 1.0:
+            raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
         scales_for(self.mode, self.ablation)
 
 
@@ -121,6 +128,7 @@ class TumblerEnv:
         self.index = RobotIndex.of(self.model)
         from .stepper import BatchedPhysics
         self.physics = BatchedPhysics(self.model, n, SUBSTEPS, cfg.threads)
+        self.start_bank = load_start_bank(cfg.start_bank, self.physics.nstate) if cfg.start_bank else None
         ranges = RandomizationRanges(latency_substeps=cfg.latency_substeps) if cfg.randomize else None
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         self.scales = scales_for(cfg.mode, cfg.ablation)
@@ -389,15 +397,23 @@ class TumblerEnv:
         states[kind == 0] = self._stance_states(quad, "quad")
         tilted = self.mode.name == "quad" and cfg.biped_tilt != (1.0, 1.0)
         if tilted:
-            states[kind == 1] = self._tilted_biped_states(own)
+            own_states = self._tilted_biped_states(own)
         else:
             own_mode = self.mode.name if self.mode.name != "quad" else None
-            states[kind == 1] = self._stance_states(own, own_mode)
+            own_states = self._stance_states(own, own_mode)
+        banked = np.zeros(len(own), bool)
+        if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
+            banked = self.rng.random(len(own)) < cfg.start_bank_share
+        if banked.any():
+            xy, _ = self._spawn_xy_yaw(int(banked.sum()))
+            own_states[banked] = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy, self.ground,
+                                                  self.base_qpos)
+        states[kind == 1] = own_states
         states[kind == 2] = self._fallen_states(fallen)
         self.physics.state[rows] = states
         self.physics.refresh_sensors(rows)
-        if tilted and len(own):
-            self._lower_onto_feet(own)
+        if tilted and (~banked).any():
+            self._lower_onto_feet(own[~banked])
         self.grace_steps[rows] = 0
         self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)

@@ -1,0 +1,63 @@
+"""Record where the bipedal policies hand over to the quad policy: the states of the hind and
+front policies walking, saved as a start bank (sim/start_bank.py) for the quad training run.
+
+Each bipedal policy starts in the quadruped stance, rises, and walks under random commands with
+an occasional small kick; every SNAPSHOT_S while it stands in its mode (no trunk, thigh or calf
+contact so far), its state is kept.  That is the distribution a mode switch meets in the app and
+in `tumbler eval --suite transitions`, recorded with other seeds than the evaluation's.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..eval.rollout import PostureTracker, Runner, eval_env, random_kick
+from ..sim.env import CONTROL_DT
+from ..sim.start_bank import save_start_bank
+from .checkpoint import load_policy
+
+SNAPSHOT_S = 0.25
+WALK_S = (1.5, 8.0)          # keep states from 1.5 s (risen) to 8 s
+COMMANDS = ((-0.3, 0.5), (-0.2, 0.2), (-0.4, 0.4))   # vx, vy (m/s), yaw rate (rad/s)
+
+
+def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> np.ndarray:
+    mode = policy.meta["mode"]
+    env = eval_env(mode, agents, seed=seed, seconds=WALK_S[1], threads=threads)
+    rng = np.random.default_rng(seed)
+    run = Runner(env, policy)
+    track = PostureTracker(mode, agents)
+    kept = []
+    every = int(round(SNAPSHOT_S / CONTROL_DT))
+    for t in range(int(WALK_S[1] / CONTROL_DT)):
+        if t % int(2.0 / CONTROL_DT) == 0:
+            env.set_commands(np.arange(agents), np.stack([rng.uniform(lo, hi, agents) for lo, hi in COMMANDS], 1))
+        if t == int(4.0 / CONTROL_DT):
+            random_kick(env, rng, 0.4)
+        q = run.step()
+        track.update(q, t)
+        if t * CONTROL_DT >= WALK_S[0] and t % every == 0:
+            good = ~track.failed & track.standing(q)
+            kept.append(env.physics.state[good].copy())
+    env.close()
+    return np.concatenate(kept)
+
+
+def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed: int = 1000,
+                         threads: int = 2) -> dict:
+    """Record the bank of every bipedal policy in policy_paths into path; a summary dict."""
+    states, modes, counts = [], [], {}
+    for source in policy_paths:
+        policy = load_policy(source)
+        mode = policy.meta["mode"]
+        if mode == "quad":
+            raise ValueError(f"{source}: a quad policy; the handover bank records the hind and front policies")
+        got = record_walking_states(policy, agents, seed, threads)
+        if len(got) == 0:
+            raise ValueError(f"{source}: the {mode} policy never stood, so it leaves no handover states")
+        states.append(got)
+        modes += [mode] * len(got)
+        counts[mode] = len(got)
+    save_start_bank(path, np.concatenate(states), np.array(modes), [str(p) for p in policy_paths])
+    return {"path": str(path), "states": counts}
