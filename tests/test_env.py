@@ -42,7 +42,8 @@ def test_random_rollout_every_mode_and_terrain_is_clean(mode, terrain):
         obs, rew, done, extras = env.step(torch.randn(8, 12, generator=gen))
         for v in obs.values():
             assert torch.isfinite(v).all()
-        assert torch.isfinite(rew).all() and (rew >= 0).all()
+        # clipped at 0, less at most one full roll onto the back of righting shaping
+        assert torch.isfinite(rew).all() and (rew >= -env.scales.get("righting", 0.0)).all()
     assert env.physics.warnings() == 0       # no MuJoCo warnings
     assert env.unstable_resets == 0
 
@@ -72,6 +73,19 @@ def test_fallen_resets_lie_on_side_or_back_and_are_not_terminated_at_once():
         assert not done.any()                 # grace period for getting up
     q = env._measure()
     assert (np.abs(q["rot"][:, 2, 2]) < 0.8).all() or (q["rot"][:, 2, 2] < 0).any()
+
+
+def test_righting_pays_the_change_of_roll_potential_from_the_fallen_pose():
+    from tumbler_app.rewards import roll_potential
+    from tumbler_app.sim.observations import projected_gravity
+    env = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False, randomize=False)
+    start = env.roll_potential.copy()
+    np.testing.assert_allclose(start, roll_potential(projected_gravity(env._measure()["rot"])))
+    assert (start < -0.4).all()               # on a side (-1/2) or the back (-1)
+    _, _, _, extras = env.step(torch.zeros(16, 12))
+    now = roll_potential(projected_gravity(env._measure()["rot"]))
+    np.testing.assert_allclose(extras["log"]["/reward/righting"], 2.0 * (now - start).mean(), atol=1e-9)
+    np.testing.assert_allclose(env.roll_potential, now)
 
 
 def test_trunk_contact_terminates_unless_disabled():

@@ -13,7 +13,8 @@ def inputs(**kw):
                 base_height=np.full(b, 0.55), target_height=0.55, feet_force=np.zeros((b, 4)),
                 feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
                 air_time=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
-                collisions=np.zeros(b), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b))
+                collisions=np.zeros(b), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
+                gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b))
     base.update(kw)
     return R.RewardInputs(**base)
 
@@ -64,3 +65,42 @@ def test_total_is_scaled_by_dt_and_clipped_at_zero():
     total, parts = R.total_reward(s, R.SCALES["hind"], 0.02)
     assert total[0] == 0.0 and total[1] > 0
     assert set(parts) == set(R.SCALES["hind"])
+
+
+def gravity_rolled(roll, pitch=0.0):
+    """Unit gravity in the base frame of a trunk pitched nose-up by `pitch`, then rolled about its
+    long axis by `roll` (radians)."""
+    g_pitched = np.array([-np.sin(pitch), 0.0, -np.cos(pitch)])
+    c, s = np.cos(roll), np.sin(roll)
+    return np.array([g_pitched[0], g_pitched[2] * -s, g_pitched[2] * c])
+
+
+def test_roll_potential_is_zero_belly_down_at_any_pitch_and_minus_one_on_the_back():
+    g = np.array([gravity_rolled(0.0), gravity_rolled(0.0, np.pi / 2), gravity_rolled(0.0, -np.pi / 4),
+                  gravity_rolled(np.pi / 2), gravity_rolled(-np.pi / 2), gravity_rolled(np.pi),
+                  gravity_rolled(np.pi / 3), gravity_rolled(np.pi / 3, np.pi / 6)])
+    phi = R.roll_potential(g)
+    # closed form -(1 - cos roll) / 2 * cos(pitch): 0 on four feet, reared up or nose-down; 1/2 on a
+    # side; 1 on the back; 1/4 at 60 deg of roll, shrunk by cos 30 deg when also pitched
+    np.testing.assert_allclose(phi, [0, 0, 0, -0.5, -0.5, -1.0, -0.25, -0.25 * np.cos(np.pi / 6)], atol=1e-12)
+
+
+def test_righting_telescopes_over_a_roll_and_escapes_the_clip():
+    rolls = np.linspace(np.pi, 0.0, 11)             # from the back onto the belly
+    phis = [R.roll_potential(np.array([gravity_rolled(r)] * 2)) for r in rolls]
+    collisions = np.array([100.0, 0.0])             # row 0's clipped part is 0
+    w = R.SCALES["hind"]["righting"]
+    paid = 0.0
+    for prev, now in zip(rolls[:-1], rolls[1:]):
+        s = inputs(gravity_body=np.array([gravity_rolled(now)] * 2), collisions=collisions,
+                   prev_roll_potential=R.roll_potential(np.array([gravity_rolled(prev)] * 2)))
+        total, parts = R.total_reward(s, R.SCALES["hind"], 0.02)
+        paid += total[0]
+    np.testing.assert_allclose(paid, w * (phis[-1][0] - phis[0][0]))    # = w: the roll is paid in full
+    # lying still pays nothing, and rolling over onto the back costs what getting up paid
+    lying = inputs(gravity_body=np.array([gravity_rolled(np.pi)] * 2), collisions=collisions,
+                   prev_roll_potential=np.full(2, -1.0))
+    assert R.total_reward(lying, R.SCALES["hind"], 0.02)[0][0] == 0.0
+    falling = inputs(gravity_body=np.array([gravity_rolled(np.pi)] * 2), collisions=collisions)
+    np.testing.assert_allclose(R.total_reward(falling, R.SCALES["hind"], 0.02)[0][0], -w)
+    assert "righting" not in R.SCALES["quad"]

@@ -42,6 +42,8 @@ class RewardInputs:
     theta: np.ndarray          # (B,) VHIP angle (eq. 10)
     pendulum_length: np.ndarray  # (B,) |CoM - CoP|
     handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)
+    gravity_body: np.ndarray   # (B, 3) unit gravity direction in the base frame
+    prev_roll_potential: np.ndarray  # (B,) roll_potential one control step earlier
 
 
 def _moving(s: RewardInputs) -> np.ndarray:
@@ -143,16 +145,40 @@ def cart_table_handle(s):
     return s.handle
 
 
+# Shaping (not clipped, not scaled by dt) ------------------------------------------------------
+# Getting up from a side or the back earns nothing in the terms above: the orientation term of a
+# bipedal mode reads the long body axis, which stays horizontal while the trunk rolls back onto
+# its belly, and every step of the roll is clipped to 0 by its joint and velocity penalties.
+# Measured: the shipped hind.pt stood up from 1% of full fallen poses, and 150 iterations with 40%
+# fallen starts (runs/hind-getup1) only raised that to 2%.  A potential-based term (Ng et al.
+# 1999) pays the roll itself, sums to w * (phi_end - phi_start) over an episode, and pays nothing
+# for lying still or for rearing up (phi is 0 at every pitch).
+def roll_potential(gravity_body: np.ndarray) -> np.ndarray:
+    """phi in [-1, 0], from the gravity direction g in the base frame: -(1 - cos roll) / 2 scaled
+    by |g_yz|, i.e. (-g_z - |g_yz|) / 2.  0 belly-down at any pitch (on four feet or reared up on
+    two), -1/2 on a side, -1 on the back."""
+    gy, gz = gravity_body[:, 1], gravity_body[:, 2]
+    return 0.5 * (-gz - np.hypot(gy, gz))
+
+
+def righting(s):
+    """phi(s') - phi(s): the roll back towards belly-down made this step."""
+    return roll_potential(s.gravity_body) - s.prev_roll_potential
+
+
+SHAPING = ("righting",)
+
 TERMS = {f.__name__: f for f in (
     tracking_lin_vel, tracking_ang_vel, collision, lin_vel_up, ang_vel_tilt, action_rate, joint_deviation,
     orientation, lifted_foot_force, feet_air_time, base_height, standing_tall, single_support,
-    vhip_angle, vhip_acceleration, cart_table_handle)}
+    vhip_angle, vhip_acceleration, cart_table_handle, righting)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
     "r2": ("collision",),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
-    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "standing_tall", "single_support"),
+    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "standing_tall", "single_support",
+           "righting"),
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
 
@@ -170,16 +196,20 @@ GROUPS = {
 #  - standing_tall 1.0: new (see the function), added at iteration ~420 of the hind run.
 #  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
 #    stronger pull helps the robot rear up in fewer samples.
+#  - righting 2.0: new (see roll_potential); rolling from the back onto the belly pays 2.0 once,
+#    about 20 control steps' reward of standing.
 _BIPED = {
     "tracking_lin_vel": 2.0, "tracking_ang_vel": 0.6,
     "collision": -2.0,
     "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
     "orientation": 2.0, "lifted_foot_force": -0.01, "feet_air_time": 1.0, "base_height": -2.0,
-    "single_support": 0.3, "standing_tall": 1.0,
+    "single_support": 0.3, "standing_tall": 1.0, "righting": 2.0,
     "vhip_angle": -0.1, "vhip_acceleration": -1e-4, "cart_table_handle": -0.1,
 }
-# Quadrupedal: the same rewards without the lifting terms (paper, "Transition between ...").
-_QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "single_support", "standing_tall")},
+# Quadrupedal: the same rewards without the lifting terms (paper, "Transition between ..."), and
+# without righting, which came after the shipped quad.pt and the ablation runs were trained.
+_QUAD = {**{k: v for k, v in _BIPED.items()
+            if k not in ("lifted_foot_force", "single_support", "standing_tall", "righting")},
          "tracking_lin_vel": 1.0, "tracking_ang_vel": 0.5, "base_height": -2.0, "lin_vel_up": -2.0}
 
 SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
@@ -197,11 +227,18 @@ def scales_for(mode: str, ablation: str = "none") -> dict:
 
 
 def total_reward(s: RewardInputs, scales: dict, dt: float) -> tuple[np.ndarray, dict]:
-    """sum_i w_i r_i * dt, clipped at 0; also each term's mean contribution for logging."""
+    """sum_i w_i r_i * dt, clipped at 0, plus the shaping terms w_k F_k (a potential difference
+    is already per step, and clipping it would drop the roll it pays for); also each term's mean
+    contribution for logging."""
     total = np.zeros(s.command.shape[0])
+    shaping = np.zeros_like(total)
     parts = {}
     for name, w in scales.items():
-        r = w * TERMS[name](s) * dt
-        total += r
+        if name in SHAPING:
+            r = w * TERMS[name](s)
+            shaping += r
+        else:
+            r = w * TERMS[name](s) * dt
+            total += r
         parts[name] = float(r.mean())
-    return np.clip(total, 0.0, None), parts
+    return np.clip(total, 0.0, None) + shaping, parts

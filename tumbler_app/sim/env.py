@@ -19,7 +19,7 @@ import torch
 from tensordict import TensorDict
 
 from .. import balance
-from ..rewards import RewardInputs, scales_for, total_reward
+from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from . import observations as ob
 from .modes import MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
@@ -153,6 +153,7 @@ class TumblerEnv:
         self.last_contact = np.zeros((n, 4), dtype=bool)
         self.grace_steps = np.zeros(n, dtype=np.int64)
         self.has_stood = np.zeros(n, dtype=bool)     # stood in the mode's stance this episode
+        self.roll_potential = np.zeros(n)            # rewards.roll_potential at the last step
         self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
         self.clean_obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
         self.history = np.zeros((n, ob.HISTORY_DIM), dtype=np.float32)
@@ -194,6 +195,7 @@ class TumblerEnv:
         terminated |= unstable
         rew, parts = total_reward(self._reward_inputs(q), self.scales, CONTROL_DT)
         rew[unstable] = 0.0
+        self.roll_potential[:] = roll_potential(ob.projected_gravity(q["rot"]))
         for k, v in parts.items():
             self.episode_sums[k] = self.episode_sums.get(k, 0.0) + v
         dones = terminated | timed_out
@@ -203,6 +205,7 @@ class TumblerEnv:
         if len(done_rows):
             self._reset_rows(done_rows)
             q = self._measure()
+            self.roll_potential[done_rows] = roll_potential(ob.projected_gravity(q["rot"][done_rows]))
         self._write_observations(q)
         extras = {"time_outs": torch.from_numpy(timed_out & ~terminated), "log": log}
         return self.get_observations(), torch.from_numpy(rew.astype(np.float32)), torch.from_numpy(dones), extras
@@ -210,7 +213,9 @@ class TumblerEnv:
     def reset_all(self) -> None:
         rows = np.arange(self.num_envs)
         self._reset_rows(rows)
-        self._write_observations(self._measure())
+        q = self._measure()
+        self.roll_potential[:] = roll_potential(ob.projected_gravity(q["rot"]))
+        self._write_observations(q)
 
     def push(self, rows, direction_xy, magnitude: float) -> None:
         """Velocity kick: add magnitude * unit(direction) (m/s) to the base xy velocity of rows."""
@@ -358,7 +363,8 @@ class TumblerEnv:
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
             lifted=self.mode.lifted, collisions=q["limb_contacts"], theta=q["theta"],
-            pendulum_length=q["length"], handle=q["handle"])
+            pendulum_length=q["length"], handle=q["handle"], gravity_body=ob.projected_gravity(q["rot"]),
+            prev_roll_potential=self.roll_potential)
 
     def _write_observations(self, q: dict) -> None:
         gravity_b = ob.projected_gravity(q["rot"])
