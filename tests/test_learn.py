@@ -438,7 +438,7 @@ def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_
     front = os.path.join(os.path.dirname(__file__), "..", "checkpoints", "front.pt")
     run_dir = tmp_path / "quad"
     common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
-    assert run_train(parse(*common, "--handover-from", front, "--iterations", "1")) == 0
+    assert run_train(parse(*common, "--handover-from", front, "--bank-share", "0.8", "--iterations", "1")) == 0
     bank_file = run_dir / train.HANDOVER_BANK
     with np.load(bank_file, allow_pickle=False) as bank:
         states, modes = bank["states"], bank["modes"]
@@ -449,11 +449,17 @@ def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_
     assert (nose < -0.5).all()                         # every recorded state stands on the front legs
     stored = json.loads((run_dir / "run.json").read_text())
     assert stored["handover_from"] == [front] and stored["env_cfg"]["start_bank"] == str(bank_file)
+    assert stored["bank_share"] == 0.8 and stored["env_cfg"]["start_bank_share"] == 0.8
     before = bank_file.stat().st_mtime_ns
     assert run_train(parse(*common, "--iterations", "2", "--resume")) == 0
     assert bank_file.stat().st_mtime_ns == before
     with pytest.raises(UsageError, match="quad only"):
         resolve_settings(parse("--mode", "hind", "--handover-from", front, "--run-dir", str(tmp_path / "h")))
+    with pytest.raises(UsageError, match="--bank-share needs --handover-from"):
+        resolve_settings(parse("--mode", "quad", "--bank-share", "0.8", "--run-dir", str(tmp_path / "b")))
+    with pytest.raises(UsageError, match=r"--bank-share must lie in \[0, 1\]"):
+        resolve_settings(parse("--mode", "quad", "--handover-from", front, "--bank-share", "1.5",
+                               "--run-dir", str(tmp_path / "b")))
     with pytest.raises(UsageError, match="no such file"):
         resolve_settings(parse("--mode", "quad", "--handover-from", str(tmp_path / "x.pt"),
                                "--run-dir", str(tmp_path / "q")))

@@ -29,7 +29,7 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
             "terrain": "plane"}
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
-START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from")
+START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy: ~6.9k states each, ~12 s
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -79,12 +79,17 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
                         help="quad only: record these hind / front policies walking and start half of the "
                              "bipedal episodes from their states, so taking over mid-stride is practised "
                              "(recorded once into the run dir)")
+    parser.add_argument("--bank-share", type=float, default=None,
+                        help="with --handover-from: the share of the bipedal starts drawn from the recording "
+                             "(default 0.5; the rest are static stances)")
     parser.add_argument("--action-std", type=float, default=None,
                         help="set the policy's action noise std at the start (e.g. narrower after --init)")
 
 
-def _plain_list(values) -> list:
-    """A CLI list as run.json stores it (paths as strings)."""
+def _plain_list(values):
+    """A CLI value as run.json stores it (lists of paths as lists of strings; numbers as they are)."""
+    if not isinstance(values, (list, tuple)):
+        return values
     return [str(x) if isinstance(x, Path) else x for x in values]
 
 
@@ -127,6 +132,11 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     for key in ("biped_tilt", "handover_from"):
         if starts[key] is not None and (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
             raise UsageError(f"--{key.replace('_', '-')} applies to --mode quad only (its bipedal starts)")
+    if starts["bank_share"] is not None:
+        if not 0.0 <= starts["bank_share"] <= 1.0:
+            raise UsageError(f"--bank-share must lie in [0, 1], got {starts['bank_share']}")
+        if starts["handover_from"] is None and not args.resume:
+            raise UsageError("--bank-share needs --handover-from (the recording it draws from)")
     for source in starts["handover_from"] or []:
         if not Path(source).is_file():
             raise UsageError(f"--handover-from {source}: no such file")
@@ -197,7 +207,8 @@ def make_env(settings: dict, seed: int):
                        reset_shares=tuple(settings["reset_shares"]) if settings.get("reset_shares") else None,
                        biped_tilt=tuple(settings.get("biped_tilt") or (1.0, 1.0)),
                        fallen_tilt=tuple(settings.get("fallen_tilt") or (1.0, 1.0)),
-                       start_bank=str(settings["run_dir"] / HANDOVER_BANK) if settings.get("handover_from") else None)
+                       start_bank=str(settings["run_dir"] / HANDOVER_BANK) if settings.get("handover_from") else None,
+                       start_bank_share=settings["bank_share"] if settings.get("bank_share") is not None else 0.5)
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)
