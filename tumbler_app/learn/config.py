@@ -28,7 +28,7 @@ ENTROPY_COEF = {"quad": 0.01, "hind": 0.003, "front": 0.003}
 
 
 def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: int = 24,
-                 precision: str = "fp32", entropy_coef: float = 0.01) -> dict:
+                 precision: str = "fp32", entropy_coef: float = 0.01, learning_rate: float = 1e-3) -> dict:
     use_estimator = ablation != "vanilla"
     actor_groups = ["policy", "history"] if use_estimator else ["policy"]
     return {
@@ -68,7 +68,10 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             "entropy_coef": entropy_coef,
             "num_learning_epochs": 5,
             "num_mini_batches": 4,
-            "learning_rate": 1e-3,
+            # the start of the adaptive schedule; a fine-tune (--init) starts lower (--learning-rate):
+            # at 1e-3 the first updates after --init undid what the run was resumed for (measured:
+            # quad.pt's front->quad fell from 0.93 to 0.66 within 13 iterations)
+            "learning_rate": learning_rate,
             "schedule": "adaptive",
             "desired_kl": 0.01,
             "gamma": 0.99,
