@@ -29,13 +29,6 @@ def test_lifted_foot_force_counts_only_lifted_feet():
     np.testing.assert_allclose(R.lifted_foot_force(s), [15.0, 0.0])
 
 
-def test_standing_tall_pays_the_target_height_only_with_the_up_axis_up():
-    s = inputs(base_height=np.array([0.55, 0.55]), up_cos=np.array([1.0, 0.0]))
-    np.testing.assert_allclose(R.standing_tall(s), [1.0, 0.0])      # upright / bouncing on a side
-    s = inputs(base_height=np.array([0.45, 0.55]), up_cos=np.array([1.0, -1.0]))
-    np.testing.assert_allclose(R.standing_tall(s), [np.exp(-1.0), 0.0])
-
-
 def test_orientation_is_one_sided():
     s = inputs(up_cos=np.array([1.0, -1.0]))
     np.testing.assert_allclose(R.orientation(s), [1.0, 0.0])

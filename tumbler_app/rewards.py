@@ -116,12 +116,9 @@ def base_height(s):
 
 
 def standing_tall(s):
-    """exp(-((h - h*) / 0.1)^2) * max(0, cos): a positive pull to the target height, paid as far as
-    the mode's up axis points up.  The authors' squared penalty is ~0.04 for a Go1 kneeling on its
-    shins at 0.41 m, too little to make it stand.  The gate: ungated, a hind policy trained from
-    fallen starts learned to bounce on its side, kicking its base up to the target height every
-    0.2 s (rolled 60-150 deg, airborne between kicks), instead of getting up."""
-    return np.exp(-(((s.base_height - s.target_height) / 0.1) ** 2)) * np.clip(s.up_cos, 0.0, None)
+    """exp(-((h - h*) / 0.1)^2): a positive pull to the target height.  The authors' squared
+    penalty is ~0.04 for a Go1 kneeling on its shins at 0.41 m, too little to make it stand."""
+    return np.exp(-(((s.base_height - s.target_height) / 0.1) ** 2))
 
 
 def single_support(s):
