@@ -78,7 +78,7 @@ def test_fallen_resets_lie_on_side_or_back_and_are_not_terminated_at_once():
 def test_righting_pays_the_change_of_roll_potential_from_the_fallen_pose():
     from tumbler_app.rewards import roll_potential
     from tumbler_app.sim.observations import projected_gravity
-    env = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False, randomize=False)
+    env = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False, randomize=False, righting=2.0)
     start = env.roll_potential.copy()
     np.testing.assert_allclose(start, roll_potential(projected_gravity(env._measure()["rot"])))
     assert (start < -0.4).all()               # on a side (-1/2) or the back (-1)

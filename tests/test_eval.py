@@ -117,3 +117,19 @@ def test_a_flight_phase_is_standing_but_a_launch_is_not():
     assert not track.standing(state(False))[0]
     track.update(state(True), FLIGHT_STEPS + 2)
     assert track.standing(state(True))[0]
+
+
+def test_eval_envs_never_reset_an_agent_on_the_ground():
+    """The suites judge contacts themselves; the env must not restart a robot that lies on its
+    thighs (it did: the recovery and after-kick figures re-dropped such agents into fresh starts)."""
+    import numpy as np
+    import torch
+    from tumbler_app.eval.rollout import eval_env
+    env = eval_env("hind", 8, start="fallen", threads=1)
+    touched = np.zeros(8, bool)
+    for _ in range(100):
+        env.step(torch.zeros(8, 12))
+        touched |= env.measure()["limb_contacts"] > 0
+    assert touched.any()                       # lying on its side, legs on the ground
+    assert (env._episode_length == 100).all()  # and still the same episode
+    env.close()

@@ -355,6 +355,8 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         resolve_settings(parse("--fallen-tilt", "0", "1", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="quad only"):
         resolve_settings(parse("--mode", "hind", "--biped-tilt", "0.3", "1", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match=r"--righting must lie in \[0, 10\]"):
+        resolve_settings(parse("--righting", "-1", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="--learning-rate must lie in"):
         resolve_settings(parse("--learning-rate", "0.5", "--run-dir", str(tmp_path / "r")))
 
@@ -403,8 +405,9 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     run_dir = tmp_path / "quad"
     common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
     starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0", "--fallen-tilt", "0.5", "1.0"]
-    assert run_train(parse(*common, *starts, "--learning-rate", "2e-4", "--iterations", "1")) == 0
+    assert run_train(parse(*common, *starts, "--learning-rate", "2e-4", "--righting", "2", "--iterations", "1")) == 0
     stored = json.loads((run_dir / "run.json").read_text())
+    assert stored["righting"] == 2.0 and stored["env_cfg"]["righting"] == 2.0
     assert stored["learning_rate"] == 2e-4 and stored["train_cfg"]["algorithm"]["learning_rate"] == 2e-4
     assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
     assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]

@@ -89,18 +89,22 @@ def test_righting_telescopes_over_a_roll_and_escapes_the_clip():
     rolls = np.linspace(np.pi, 0.0, 11)             # from the back onto the belly
     phis = [R.roll_potential(np.array([gravity_rolled(r)] * 2)) for r in rolls]
     collisions = np.array([100.0, 0.0])             # row 0's clipped part is 0
-    w = R.SCALES["hind"]["righting"]
+    scales = R.scales_for("hind", righting_weight=2.0)
+    w = scales["righting"]
     paid = 0.0
     for prev, now in zip(rolls[:-1], rolls[1:]):
         s = inputs(gravity_body=np.array([gravity_rolled(now)] * 2), collisions=collisions,
                    prev_roll_potential=R.roll_potential(np.array([gravity_rolled(prev)] * 2)))
-        total, parts = R.total_reward(s, R.SCALES["hind"], 0.02)
+        total, parts = R.total_reward(s, scales, 0.02)
         paid += total[0]
     np.testing.assert_allclose(paid, w * (phis[-1][0] - phis[0][0]))    # = w: the roll is paid in full
     # lying still pays nothing, and rolling over onto the back costs what getting up paid
     lying = inputs(gravity_body=np.array([gravity_rolled(np.pi)] * 2), collisions=collisions,
                    prev_roll_potential=np.full(2, -1.0))
-    assert R.total_reward(lying, R.SCALES["hind"], 0.02)[0][0] == 0.0
+    assert R.total_reward(lying, scales, 0.02)[0][0] == 0.0
     falling = inputs(gravity_body=np.array([gravity_rolled(np.pi)] * 2), collisions=collisions)
-    np.testing.assert_allclose(R.total_reward(falling, R.SCALES["hind"], 0.02)[0][0], -w)
-    assert "righting" not in R.SCALES["quad"]
+    np.testing.assert_allclose(R.total_reward(falling, scales, 0.02)[0][0], -w)
+    # opt-in: the shipped tables have no righting term; a negative weight is refused
+    assert all("righting" not in R.scales_for(m) for m in ("hind", "front", "quad"))
+    with pytest.raises(ValueError, match="righting"):
+        R.scales_for("hind", righting_weight=-1.0)

@@ -196,28 +196,30 @@ GROUPS = {
 #  - standing_tall 1.0: new (see the function), added at iteration ~420 of the hind run.
 #  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
 #    stronger pull helps the robot rear up in fewer samples.
-#  - righting 2.0: new (see roll_potential); rolling from the back onto the belly pays 2.0 once,
-#    about 20 control steps' reward of standing.
 _BIPED = {
     "tracking_lin_vel": 2.0, "tracking_ang_vel": 0.6,
     "collision": -2.0,
     "lin_vel_up": -2.0, "ang_vel_tilt": -0.05, "action_rate": -0.02, "joint_deviation": -0.05,
     "orientation": 2.0, "lifted_foot_force": -0.01, "feet_air_time": 1.0, "base_height": -2.0,
-    "single_support": 0.3, "standing_tall": 1.0, "righting": 2.0,
+    "single_support": 0.3, "standing_tall": 1.0,
     "vhip_angle": -0.1, "vhip_acceleration": -1e-4, "cart_table_handle": -0.1,
 }
-# Quadrupedal: the same rewards without the lifting terms (paper, "Transition between ..."), and
-# without righting, which came after the shipped quad.pt and the ablation runs were trained.
-_QUAD = {**{k: v for k, v in _BIPED.items()
-            if k not in ("lifted_foot_force", "single_support", "standing_tall", "righting")},
+# Quadrupedal: the same rewards without the lifting terms (paper, "Transition between ...").
+_QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "single_support", "standing_tall")},
          "tracking_lin_vel": 1.0, "tracking_ang_vel": 0.5, "base_height": -2.0, "lin_vel_up": -2.0}
 
 SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 
-def scales_for(mode: str, ablation: str = "none") -> dict:
-    """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5."""
+def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0) -> dict:
+    """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
+    righting shaping added at righting_weight (opt-in: no shipped policy trained with it, so the
+    tables stay the ones their model cards' commands reproduce)."""
     table = dict(SCALES[mode])
+    if righting_weight < 0:
+        raise ValueError(f"righting weight must be >= 0, got {righting_weight}")
+    if righting_weight > 0:
+        table["righting"] = righting_weight
     if ablation in ("no-r3", "no-r5"):
         for term in GROUPS[ablation[3:]]:
             table.pop(term, None)

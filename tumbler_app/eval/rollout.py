@@ -1,8 +1,8 @@
 """Closed-loop batched rollouts for evaluation: a TumblerEnv stepped by a policy, all agents at
 once, with the evaluation (not the training schedule) deciding commands, kicks and policy swaps.
 
-The episode never resets itself here (no contact termination, no timeout): the suites decide
-what counts as failure and read the measured state every step."""
+The episode never resets itself here (no contact termination of any kind, no timeout): the
+suites decide what counts as failure and read the measured state every step."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -22,8 +22,8 @@ def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, rand
     shares = {"quad": (1.0, 0.0, 0.0), "stance": (0.0, 1.0, 0.0), "fallen": (0.0, 0.0, 1.0)}[start]
     cfg = EnvConfig(mode=mode, num_envs=agents, terrain=terrain, seed=seed, threads=threads, randomize=randomize,
                     noise=True, pushes=False, command_interval_s=1e9, episode_s=seconds + 60.0,
-                    reset_shares=shares, terminate_on_contact=False, terminate_on_lifted_contact=False,
-                    fallen_grace_s=0.0, biped_tilt=tuple(biped_tilt))
+                    reset_shares=shares, terminate_on_contact=False, terminate_on_limb_contact=False,
+                    terminate_on_lifted_contact=False, fallen_grace_s=0.0, biped_tilt=tuple(biped_tilt))
     return TumblerEnv(cfg)
 
 

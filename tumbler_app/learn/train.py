@@ -29,7 +29,7 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
             "terrain": "plane"}
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
-START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share")
+START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy: ~6.9k states each, ~12 s
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -82,6 +82,9 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bank-share", type=float, default=None,
                         help="with --handover-from: the share of the bipedal starts drawn from the recording "
                              "(default 0.5; the rest are static stances)")
+    parser.add_argument("--righting", type=float, default=None, metavar="W",
+                        help="add the righting shaping at weight W: W * (phi(s') - phi(s)) for rolling back "
+                             "belly-down from a side or the back (default 0: off, as every shipped policy trained)")
     parser.add_argument("--learning-rate", type=float, default=None,
                         help="PPO's starting learning rate; the adaptive schedule moves it from there (default "
                              "1e-3; lower, e.g. 1e-4, for a fine-tune from --init; a resumed run keeps its own)")
@@ -138,6 +141,8 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     for key in ("biped_tilt", "handover_from"):
         if starts[key] is not None and (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
             raise UsageError(f"--{key.replace('_', '-')} applies to --mode quad only (its bipedal starts)")
+    if starts["righting"] is not None and not 0.0 <= starts["righting"] <= 10.0:
+        raise UsageError(f"--righting must lie in [0, 10], got {starts['righting']}")
     if starts["bank_share"] is not None:
         if not 0.0 <= starts["bank_share"] <= 1.0:
             raise UsageError(f"--bank-share must lie in [0, 1], got {starts['bank_share']}")
@@ -216,7 +221,8 @@ def make_env(settings: dict, seed: int):
                        biped_tilt=tuple(settings.get("biped_tilt") or (1.0, 1.0)),
                        fallen_tilt=tuple(settings.get("fallen_tilt") or (1.0, 1.0)),
                        start_bank=str(settings["run_dir"] / HANDOVER_BANK) if settings.get("handover_from") else None,
-                       start_bank_share=settings["bank_share"] if settings.get("bank_share") is not None else 0.5)
+                       start_bank_share=settings["bank_share"] if settings.get("bank_share") is not None else 0.5,
+                       righting=settings.get("righting") or 0.0)
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)

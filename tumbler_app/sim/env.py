@@ -79,6 +79,7 @@ class EnvConfig:
     terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
+    righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
     latency_substeps: tuple = (0, 3)
 
     def validate(self) -> None:
@@ -100,7 +101,7 @@ class EnvConfig:
             raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
         if not 0.0 <= self.start_bank_share <= 1.0:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
-        scales_for(self.mode, self.ablation)
+        scales_for(self.mode, self.ablation, self.righting)
 
 
 class TumblerEnv:
@@ -131,7 +132,7 @@ class TumblerEnv:
         self.start_bank = load_start_bank(cfg.start_bank, self.physics.nstate) if cfg.start_bank else None
         ranges = RandomizationRanges(latency_substeps=cfg.latency_substeps) if cfg.randomize else None
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
-        self.scales = scales_for(cfg.mode, cfg.ablation)
+        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting)
         self.q_default = np.array(names.DEFAULT_POSE)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))
         self._episode_length = np.zeros(n, dtype=np.int64)
