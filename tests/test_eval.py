@@ -133,3 +133,25 @@ def test_eval_envs_never_reset_an_agent_on_the_ground():
     assert touched.any()                       # lying on its side, legs on the ground
     assert (env._episode_length == 100).all()  # and still the same episode
     env.close()
+
+
+SHIPPED_HIND = Path(__file__).resolve().parents[1] / "checkpoints" / "hind.pt"
+
+
+@pytest.mark.skipif(not SHIPPED_HIND.is_file(), reason="no shipped hind policy")
+def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
+    """--roll 0.2 starts the robot only a little rolled; the shipped hind policy stands up from
+    there (measured 0.49 of 100) far more often than from the full fall (0.00)."""
+    rates = {}
+    for roll in ("0.2", "1"):
+        out = tmp_path / f"rec_{roll}.json"
+        assert main(["eval", "--suite", "recovery", "--mode", "hind", "--checkpoint", str(SHIPPED_HIND),
+                     "--agents", "30", "--roll", roll, "--out", str(tmp_path), "--json", str(out)]) == 0
+        result = json.loads(out.read_text())
+        assert result["roll"] == float(roll) and "after_kicks" not in result
+        rates[roll] = result["recovered_rate"]
+    assert rates["0.2"] >= rates["1"] + 0.2
+    for bad in (["--roll", "1.5"], ["--roll", "0"], ["--roll", "0.5", "--update-card"]):
+        assert main(["eval", "--suite", "recovery", "--mode", "hind", "--checkpoint", str(SHIPPED_HIND),
+                     "--out", str(tmp_path), *bad]) != 0
+    assert main(["eval", "--suite", "survival", "--mode", "hind", "--roll", "0.5", "--out", str(tmp_path)]) != 0

@@ -23,6 +23,10 @@ def add_eval_args(p) -> None:
     p.add_argument("--terrain", action="append", help="paper/ablation suite terrains (repeatable)")
     p.add_argument("--directions", type=int, default=8, choices=(8, 16))
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--roll", type=float, default=None,
+                   help="recovery suite: start rolled only this fraction (0, 1] of the way onto a side or the "
+                        "back, to see how far getting up reaches (default 1: fully fallen, the bar's poses; "
+                        "with --roll the after-kick part is skipped)")
     p.add_argument("--json", help="write the result here (default: results/<suite>_<mode>.json)")
     p.add_argument("--out", default="results", help="folder for JSON and PNG plots")
     p.add_argument("--update-card", action="store_true",
@@ -50,6 +54,13 @@ def run_eval(args) -> int:
     from ..robot import parse_terrain
     for name in ("agents", "steps", "repeats"):
         _positive(name, getattr(args, name))
+    roll = getattr(args, "roll", None)
+    if roll is not None and not 0.0 < roll <= 1.0:
+        raise ValueError(f"--roll must lie in (0, 1], got {roll}")
+    if roll is not None and args.suite != "recovery":
+        raise ValueError("--roll applies to --suite recovery only")
+    if roll is not None and args.update_card:
+        raise ValueError("--roll is a diagnostic; the model card keeps the fully fallen figure (drop --update-card)")
     terrains = args.terrain or list(paper.PAPER_TERRAINS)
     for t in terrains:
         parse_terrain(t)
@@ -61,8 +72,9 @@ def run_eval(args) -> int:
     if args.suite == "survival":
         result = survival.survival(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
     elif args.suite == "recovery":
-        result = survival.recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
-        result["after_kicks"] = paper.kick_recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
+        result = survival.recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed, roll=roll or 1.0)
+        if roll is None:
+            result["after_kicks"] = paper.kick_recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
     elif args.suite == "transitions":
         pols = {m: _load(str(Path(args.checkpoints) / f"{m}.pt"), m) for m in ("quad", "hind", "front")
                 if (Path(args.checkpoints) / f"{m}.pt").exists()}

@@ -104,9 +104,11 @@ def transitions(policies: dict, agents: int = 100, seed: int = 0, before_s: floa
     return {"suite": "transitions", "agents": agents, "rates": rates}
 
 
-def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit_s: float = 6.0) -> dict:
-    """From fallen poses (side or back), the rate standing in the mode again within limit_s."""
-    env = eval_env(mode, agents, seed=seed, start="fallen")
+def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit_s: float = 6.0,
+             roll: float = 1.0) -> dict:
+    """From fallen poses (side or back; with roll < 1 rolled only that fraction of the way), the
+    rate standing in the mode again within limit_s."""
+    env = eval_env(mode, agents, seed=seed, start="fallen", fallen_tilt=(roll, roll))
     run = Runner(env, policy)
     track = PostureTracker(mode, agents)
     for t in range(int(limit_s / CONTROL_DT)):
@@ -114,7 +116,7 @@ def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit
         track.update(q, t, count_failures=False)
     env.close()
     ok = track.stand_step >= 0
-    return {"suite": "recovery", "mode": mode, "agents": agents, "recovered_rate": float(ok.mean()),
+    return {"suite": "recovery", "mode": mode, "agents": agents, "roll": roll, "recovered_rate": float(ok.mean()),
             "mean_time_s": float((track.stand_step[ok] * CONTROL_DT).mean()) if ok.any() else None}
 
 
