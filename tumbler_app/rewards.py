@@ -149,10 +149,12 @@ def cart_table_handle(s):
 # Getting up from a side or the back earns nothing in the terms above: the orientation term of a
 # bipedal mode reads the long body axis, which stays horizontal while the trunk rolls back onto
 # its belly, and every step of the roll is clipped to 0 by its joint and velocity penalties.
-# Measured: the shipped hind.pt stood up from 1% of full fallen poses, and 150 iterations with 40%
-# fallen starts (runs/hind-getup1) only raised that to 2%.  A potential-based term (Ng et al.
-# 1999) pays the roll itself, sums to w * (phi_end - phi_start) over an episode, and pays nothing
-# for lying still or for rearing up (phi is 0 at every pitch).
+# Measured: the shipped hind.pt stood up from 0% of full fallen poses, and 150 iterations with 40%
+# fallen starts (runs/hind-getup1) left that at 0%.  A potential-based term (Ng et al. 1999) pays
+# the roll itself, sums to w * (phi_end - phi_start) over an episode, and pays nothing for lying
+# still or for rearing up (phi is 0 at every pitch).  Opt-in (tumbler train --righting W): 325
+# iterations at W = 2 reached 1% from full falls (README, Measured results), so no shipped policy
+# uses it yet.
 def roll_potential(gravity_body: np.ndarray) -> np.ndarray:
     """phi in [-1, 0], from the gravity direction g in the base frame: -(1 - cos roll) / 2 scaled
     by |g_yz|, i.e. (-g_z - |g_yz|) / 2.  0 belly-down at any pitch (on four feet or reared up on
