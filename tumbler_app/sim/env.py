@@ -196,7 +196,7 @@ class TumblerEnv:
         terminated |= unstable
         rew, parts = total_reward(self._reward_inputs(q), self.scales, CONTROL_DT)
         rew[unstable] = 0.0
-        self.roll_potential[:] = roll_potential(ob.projected_gravity(q["rot"]))
+        self.roll_potential[:] = roll_potential(q["gravity_body"])
         for k, v in parts.items():
             self.episode_sums[k] = self.episode_sums.get(k, 0.0) + v
         dones = terminated | timed_out
@@ -206,7 +206,7 @@ class TumblerEnv:
         if len(done_rows):
             self._reset_rows(done_rows)
             q = self._measure()
-            self.roll_potential[done_rows] = roll_potential(ob.projected_gravity(q["rot"][done_rows]))
+            self.roll_potential[done_rows] = roll_potential(q["gravity_body"][done_rows])
         self._write_observations(q)
         extras = {"time_outs": torch.from_numpy(timed_out & ~terminated), "log": log}
         return self.get_observations(), torch.from_numpy(rew.astype(np.float32)), torch.from_numpy(dones), extras
@@ -215,7 +215,7 @@ class TumblerEnv:
         rows = np.arange(self.num_envs)
         self._reset_rows(rows)
         q = self._measure()
-        self.roll_potential[:] = roll_potential(ob.projected_gravity(q["rot"]))
+        self.roll_potential[:] = roll_potential(q["gravity_body"])
         self._write_observations(q)
 
     def push(self, rows, direction_xy, magnitude: float) -> None:
@@ -315,7 +315,7 @@ class TumblerEnv:
             c_world=c_world, c_base=balance.world_to_base(c_world, rot), length=length, theta=theta,
             handle=balance.cart_table_handle(c_world), v_local=v_local, v_world=v_world,
             v_heading=world_to_heading(v_world, yaw), w_local=w_local, w_world=w_world,
-            up_cos=up_alignment(rot, self.mode),
+            up_cos=up_alignment(rot, self.mode), gravity_body=ob.projected_gravity(rot),
             up_world=rot @ np.asarray(self.mode.up_axis),
             base_height=base_pos[:, 2] - self.ground(base_pos[:, 0], base_pos[:, 1]),
             feet_height=feet_pos[:, :, 2] - self.ground(feet_pos[:, :, 0], feet_pos[:, :, 1]),
@@ -364,11 +364,11 @@ class TumblerEnv:
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
             lifted=self.mode.lifted, collisions=q["limb_contacts"], theta=q["theta"],
-            pendulum_length=q["length"], handle=q["handle"], gravity_body=ob.projected_gravity(q["rot"]),
+            pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
             prev_roll_potential=self.roll_potential)
 
     def _write_observations(self, q: dict) -> None:
-        gravity_b = ob.projected_gravity(q["rot"])
+        gravity_b = q["gravity_body"]
         ob.build_observation(q["w_local"], gravity_b, self.commands, q["q"], q["qd"], self.actions,
                              self.q_default, out=self.clean_obs)
         self.obs[:] = self.clean_obs
