@@ -359,6 +359,10 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         resolve_settings(parse("--righting", "-1", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="--learning-rate must lie in"):
         resolve_settings(parse("--learning-rate", "0.5", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match=r"--mirror must lie in \[0, 100\]"):
+        resolve_settings(parse("--mirror", "-0.1", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match="--mirror needs the estimator"):
+        resolve_settings(parse("--mirror", "0.1", "--ablation", "vanilla", "--run-dir", str(tmp_path / "r")))
 
 
 def test_entropy_bonus_per_mode_and_action_std_override(tmp_path):
@@ -405,8 +409,12 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     run_dir = tmp_path / "quad"
     common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
     starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0", "--fallen-tilt", "0.5", "1.0"]
-    assert run_train(parse(*common, *starts, "--learning-rate", "2e-4", "--righting", "2", "--iterations", "1")) == 0
+    assert run_train(parse(*common, *starts, "--learning-rate", "2e-4", "--righting", "2", "--mirror", "0.1",
+                           "--iterations", "1")) == 0
     stored = json.loads((run_dir / "run.json").read_text())
+    assert stored["mirror"] == 0.1 and stored["train_cfg"]["algorithm"]["mirror_coef"] == 0.1
+    history = json.loads((run_dir / "history.jsonl").read_text().splitlines()[-1])
+    assert math.isfinite(history["losses"]["mirror"])
     assert stored["righting"] == 2.0 and stored["env_cfg"]["righting"] == 2.0
     assert stored["learning_rate"] == 2e-4 and stored["train_cfg"]["algorithm"]["learning_rate"] == 2e-4
     assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
@@ -414,7 +422,7 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert stored["fallen_tilt"] == [0.5, 1.0] and stored["env_cfg"]["fallen_tilt"] == [0.5, 1.0]
     resumed = resolve_settings(parse(*common, "--iterations", "2", "--resume"))
     assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
-    assert resumed["learning_rate"] == 2e-4
+    assert resumed["learning_rate"] == 2e-4 and resumed["mirror"] == 0.1
     with pytest.raises(UsageError, match="keeps its settings"):
         resolve_settings(parse(*common, "--iterations", "2", "--resume", "--biped-tilt", "0.5", "1.0"))
 

@@ -28,7 +28,8 @@ ENTROPY_COEF = {"quad": 0.01, "hind": 0.003, "front": 0.003}
 
 
 def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: int = 24,
-                 precision: str = "fp32", entropy_coef: float = 0.01, learning_rate: float = 1e-3) -> dict:
+                 precision: str = "fp32", entropy_coef: float = 0.01, learning_rate: float = 1e-3,
+                 mirror_coef: float = 0.0) -> dict:
     use_estimator = ablation != "vanilla"
     actor_groups = ["policy", "history"] if use_estimator else ["policy"]
     return {
@@ -79,5 +80,7 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             "max_grad_norm": 1.0,
             # bf16: networks under bfloat16 autocast, outputs/weights/optimizer float32 (ppo.py)
             "use_mixed_precision": precision == "bf16",
+            # left-right mirror loss (learn/symmetry.py); 0 as every policy up to hind-mirror trained
+            "mirror_coef": mirror_coef,
         },
     }

@@ -26,6 +26,7 @@ import torch.nn as nn
 from rsl_rl.algorithms import PPO
 
 from tumbler_app.learn.networks import keep_output_layer_fp32
+from tumbler_app.learn.symmetry import Mirror, mirror_loss
 
 
 def combine_losses(policy_loss: torch.Tensor, reg_loss: torch.Tensor | None, beta: float) -> torch.Tensor:
@@ -39,15 +40,23 @@ class TumblerPPO(PPO):
     """rsl-rl PPO whose update adds the estimator regression loss, weighted by beta."""
 
     def __init__(self, actor, critic, storage, beta: float = 0.5, rnd_cfg=None, symmetry_cfg=None,
-                 multi_gpu_cfg=None, use_mixed_precision: bool = False, **kwargs) -> None:
+                 multi_gpu_cfg=None, use_mixed_precision: bool = False, mirror_coef: float = 0.0,
+                 **kwargs) -> None:
         if rnd_cfg or symmetry_cfg or multi_gpu_cfg:
             raise ValueError("TumblerPPO supports neither RND, symmetry nor multi-GPU training")
         if actor.is_recurrent or critic.is_recurrent:
             raise ValueError("TumblerPPO supports feed-forward models only")
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must lie in [0, 1], got {beta}")
+        if mirror_coef < 0.0:
+            raise ValueError(f"mirror_coef must be >= 0, got {mirror_coef}")
+        if mirror_coef > 0.0 and not getattr(actor, "use_estimator", False):
+            raise ValueError("the mirror loss needs the estimator's actor (obs + history)")
         super().__init__(actor, critic, storage, **kwargs)
         self.beta = beta
+        # symmetry.py: weight of the left-right mirror loss inside loss_policy (0: off)
+        self.mirror_coef = mirror_coef
+        self.mirror = Mirror(self.device) if mirror_coef > 0.0 else None
         self.use_mixed_precision = use_mixed_precision
         if use_mixed_precision:
             for net in (actor.mlp, critic.mlp, getattr(actor, "estimator", None)):
@@ -99,6 +108,7 @@ class TumblerPPO(PPO):
     def _minibatch_losses(self, batch) -> dict[str, torch.Tensor]:
         """PPO loss terms and the estimator terms for one minibatch (one actor forward for both)."""
         self.actor(batch.observations, stochastic_output=True)
+        mean = self.actor.output_mean
         log_prob = self.actor.get_output_log_prob(batch.actions)
         entropy = self.actor.output_entropy.mean()
         values = self.critic(batch.observations)
@@ -115,7 +125,19 @@ class TumblerPPO(PPO):
         estimator = self.actor.estimator_losses(batch.observations) if hasattr(self.actor, "estimator_losses") else None
         if estimator is not None:
             losses.update(estimator)
+        if self.mirror is not None:
+            # after estimator_losses: this second forward replaces the actor's last estimate
+            losses["mirror"] = mirror_loss(mean, self._mirrored_mean(batch.observations), self.mirror)
+            losses["policy"] = losses["policy"] + self.mirror_coef * losses["mirror"]
         return losses
+
+    def _mirrored_mean(self, obs) -> torch.Tensor:
+        """The actor's mean action in the mirrored states (estimator included)."""
+        actor = self.actor
+        mirrored = obs.clone()
+        mirrored[actor.obs_group] = self.mirror("obs", obs[actor.obs_group])
+        mirrored[actor.history_group] = self.mirror("history", obs[actor.history_group])
+        return actor(mirrored)
 
     def _surrogate_loss(self, log_prob: torch.Tensor, batch) -> torch.Tensor:
         ratio = torch.exp(log_prob - batch.old_actions_log_prob.squeeze(-1))

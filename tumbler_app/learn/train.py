@@ -88,6 +88,9 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--learning-rate", type=float, default=None,
                         help="PPO's starting learning rate; the adaptive schedule moves it from there (default "
                              "1e-3; lower, e.g. 1e-4, for a fine-tune from --init; a resumed run keeps its own)")
+    parser.add_argument("--mirror", type=float, default=None, metavar="W",
+                        help="weight of the left-right mirror loss (learn/symmetry.py), so that what the policy "
+                             "learns on one side holds on the other (default 0: off; a resumed run keeps its own)")
     parser.add_argument("--action-std", type=float, default=None,
                         help="set the policy's action noise std at the start (e.g. narrower after --init)")
 
@@ -127,6 +130,11 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     learning_rate = getattr(args, "learning_rate", None)
     if learning_rate is not None and not 1e-6 <= learning_rate <= 1e-2:
         raise UsageError(f"--learning-rate must lie in [1e-6, 1e-2], got {learning_rate}")
+    mirror = getattr(args, "mirror", None)
+    if mirror is not None and not 0.0 <= mirror <= 100.0:
+        raise UsageError(f"--mirror must lie in [0, 100], got {mirror}")
+    if mirror and (given["ablation"] or DEFAULTS["ablation"]) == "vanilla":
+        raise UsageError("--mirror needs the estimator's actor; --ablation vanilla has none")
     action_std = getattr(args, "action_std", None)
     if action_std is not None and not 0.0 < action_std <= 3.0:
         raise UsageError(f"--action-std must lie in (0, 3], got {action_std}")
@@ -177,6 +185,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         # runs from before the option trained with the authors' 0.01
         settings["entropy_coef"] = entropy if entropy is not None else stored.get("entropy_coef", 0.01)
         settings["learning_rate"] = learning_rate or stored.get("learning_rate", 1e-3)
+        settings["mirror"] = mirror if mirror is not None else stored.get("mirror", 0.0)
         for key, value in starts.items():
             if value is not None and _plain_list(value) != stored.get(key):
                 raise UsageError(f"--{key.replace('_', '-')} differs from the run's {stored.get(key)}; "
@@ -196,6 +205,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings["precision"] = precision or "fp32"
         settings["entropy_coef"] = entropy if entropy is not None else ENTROPY_COEF[mode]
         settings["learning_rate"] = learning_rate or 1e-3
+        settings["mirror"] = mirror or 0.0
         settings.update({k: _plain_list(v) if v is not None else None for k, v in starts.items()})
     return settings
 
@@ -320,11 +330,12 @@ def _train(settings: dict) -> int:
         print(_record_bank(settings, seed), flush=True)
     env = make_env(settings, seed)
     train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
-                             entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"])
+                             entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
+                             mirror_coef=settings["mirror"])
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
     run_meta.update(iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
-                    **{k: settings.get(k) for k in START_SETTINGS},
+                    mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None)
     if settings["resume"]:
