@@ -104,7 +104,7 @@ def test_a_fall_and_a_recovery_are_events(sim):
 
 
 def test_a_robot_left_lying_is_put_back_on_its_feet(sim):
-    """No policy gets up from its back, so after AUTO_RESET_S lying the app resets it."""
+    """A policy that does not get up (this one holds its pose) is reset after AUTO_RESET_S lying."""
     from tumbler_app.app.simulation import AUTO_RESET_S
     turn_upside_down(sim)
     events = []
