@@ -149,12 +149,11 @@ def cart_table_handle(s):
 # Getting up from a side or the back earns nothing in the terms above: the orientation term of a
 # bipedal mode reads the long body axis, which stays horizontal while the trunk rolls back onto
 # its belly, and every step of the roll is clipped to 0 by its joint and velocity penalties.
-# Measured: the shipped hind.pt stood up from 0% of full fallen poses, and 150 iterations with 40%
-# fallen starts (runs/hind-getup1) left that at 0%.  A potential-based term (Ng et al. 1999) pays
-# the roll itself, sums to w * (phi_end - phi_start) over an episode, and pays nothing for lying
-# still or for rearing up (phi is 0 at every pitch).  Opt-in (tumbler train --righting W): 325
-# iterations at W = 2 reached 1% from full falls (README, Measured results), so no shipped policy
-# uses it yet.
+# Measured: the hind policy before its get-up segments stood up from 0% of full fallen poses, and
+# 150 iterations with 40% fallen starts (runs/hind-getup1) left that at 0%.  A potential-based term
+# (Ng et al. 1999) pays the roll itself, sums to w * (phi_end - phi_start) over an episode, and
+# pays nothing for lying still or for rearing up (phi is 0 at every pitch).  Opt-in (tumbler train
+# --righting W); hind.pt's get-up segments used W = 2 and 4 (README, Measured results, Recovery).
 def roll_potential(gravity_body: np.ndarray) -> np.ndarray:
     """phi in [-1, 0], from the gravity direction g in the base frame: -(1 - cos roll) / 2 scaled
     by |g_yz|, i.e. (-g_z - |g_yz|) / 2.  0 belly-down at any pitch (on four feet or reared up on
@@ -215,8 +214,8 @@ SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping added at righting_weight (opt-in: no shipped policy trained with it, so the
-    tables stay the ones their model cards' commands reproduce)."""
+    righting shaping added at righting_weight (opt-in, so the tables stay the ones the model
+    cards' commands without --righting reproduce)."""
     table = dict(SCALES[mode])
     if righting_weight < 0:
         raise ValueError(f"righting weight must be >= 0, got {righting_weight}")

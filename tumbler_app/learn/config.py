@@ -80,7 +80,7 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             "max_grad_norm": 1.0,
             # bf16: networks under bfloat16 autocast, outputs/weights/optimizer float32 (ppo.py)
             "use_mixed_precision": precision == "bf16",
-            # left-right mirror loss (learn/symmetry.py); 0 as every policy up to hind-mirror trained
+            # left-right mirror loss (learn/symmetry.py); 0 = off (hind.pt's last segment used 0.1)
             "mirror_coef": mirror_coef,
         },
     }

@@ -84,7 +84,7 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
                              "(default 0.5; the rest are static stances)")
     parser.add_argument("--righting", type=float, default=None, metavar="W",
                         help="add the righting shaping at weight W: W * (phi(s') - phi(s)) for rolling back "
-                             "belly-down from a side or the back (default 0: off, as every shipped policy trained)")
+                             "belly-down from a side or the back (default 0: off; hind.pt's get-up segments used 2 and 4)")
     parser.add_argument("--learning-rate", type=float, default=None,
                         help="PPO's starting learning rate; the adaptive schedule moves it from there (default "
                              "1e-3; lower, e.g. 1e-4, for a fine-tune from --init; a resumed run keeps its own)")
