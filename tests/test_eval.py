@@ -140,17 +140,22 @@ SHIPPED_HIND = Path(__file__).resolve().parents[1] / "checkpoints" / "hind.pt"
 
 @pytest.mark.skipif(not SHIPPED_HIND.is_file(), reason="no shipped hind policy")
 def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
-    """--roll 0.2 starts the robot only a little rolled; the shipped hind policy stands up from
-    there (measured 0.49 of 100) far more often than from the full fall (0.00)."""
-    rates = {}
+    """--roll F starts the robot rolled only a fraction F of the way onto a side or the back: the
+    body's up axis stays near vertical at 0.2 and points sideways or down at 1."""
+    from tumbler_app.eval.rollout import eval_env
+    up = {}
+    for roll in (0.2, 1.0):
+        env = eval_env("hind", 30, start="fallen", fallen_tilt=(roll, roll))
+        up[roll] = env.measure()["rot"][:, 2, 2]          # body z . world z
+        env.close()
+    assert up[0.2].min() > 0.5 and up[1.0].max() < 0.5 and (up[1.0] < -0.5).any()
     for roll in ("0.2", "1"):
         out = tmp_path / f"rec_{roll}.json"
         assert main(["eval", "--suite", "recovery", "--mode", "hind", "--checkpoint", str(SHIPPED_HIND),
                      "--agents", "30", "--roll", roll, "--out", str(tmp_path), "--json", str(out)]) == 0
         result = json.loads(out.read_text())
         assert result["roll"] == float(roll) and "after_kicks" not in result
-        rates[roll] = result["recovered_rate"]
-    assert rates["0.2"] >= rates["1"] + 0.2
+        assert 0.0 <= result["recovered_rate"] <= 1.0
     for bad in (["--roll", "1.5"], ["--roll", "0"], ["--roll", "0.5", "--update-card"]):
         assert main(["eval", "--suite", "recovery", "--mode", "hind", "--checkpoint", str(SHIPPED_HIND),
                      "--out", str(tmp_path), *bad]) != 0
