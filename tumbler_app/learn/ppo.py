@@ -9,7 +9,9 @@ estimate feeds the actor undetached, so loss_policy also trains the estimator.
 Rollout, returns and storage are rsl-rl's; only `update` is rewritten, because rsl-rl's update
 builds and back-propagates its loss in one method with no hook for an extra term.  It keeps
 rsl-rl's semantics (adaptive-KL learning rate, per-network gradient clipping) and drops what this
-project does not use (RND, symmetry, multi-GPU, recurrent models), refusing those settings.
+project does not use (RND, rsl-rl's symmetry augmentation, multi-GPU, recurrent models), refusing
+those settings.  mirror_coef > 0 adds this project's own left-right mirror loss (symmetry.py) to
+loss_policy.
 
 use_mixed_precision=True runs every forward pass (rollout and update) under bfloat16 autocast,
 which the AMX units of recent Xeons execute several times faster than float32 matmuls; the
