@@ -24,6 +24,7 @@ import time
 
 import torch
 import torch.nn as nn
+from tensordict import TensorDict
 
 from rsl_rl.algorithms import PPO
 
@@ -136,9 +137,10 @@ class TumblerPPO(PPO):
     def _mirrored_mean(self, obs) -> torch.Tensor:
         """The actor's mean action in the mirrored states (estimator included)."""
         actor = self.actor
-        mirrored = obs.clone()
-        mirrored[actor.obs_group] = self.mirror("obs", obs[actor.obs_group])
-        mirrored[actor.history_group] = self.mirror("history", obs[actor.history_group])
+        # only the two groups the actor reads (the critic's and the target's are not needed)
+        mirrored = TensorDict({actor.obs_group: self.mirror("obs", obs[actor.obs_group]),
+                               actor.history_group: self.mirror("history", obs[actor.history_group])},
+                              batch_size=obs.batch_size)
         return actor(mirrored)
 
     def _surrogate_loss(self, log_prob: torch.Tensor, batch) -> torch.Tensor:
