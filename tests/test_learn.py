@@ -355,6 +355,8 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         resolve_settings(parse("--fallen-tilt", "0", "1", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="quad only"):
         resolve_settings(parse("--mode", "hind", "--biped-tilt", "0.3", "1", "--run-dir", str(tmp_path / "r")))
+    with pytest.raises(UsageError, match=r"--episode-s must lie in \[2, 60\]"):
+        resolve_settings(parse("--episode-s", "0.5", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match=r"--righting must lie in \[0, 10\]"):
         resolve_settings(parse("--righting", "-1", "--run-dir", str(tmp_path / "r")))
     with pytest.raises(UsageError, match="--learning-rate must lie in"):
@@ -408,7 +410,8 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     pytest.importorskip("tumbler_app.sim.env")
     run_dir = tmp_path / "quad"
     common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
-    starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0", "--fallen-tilt", "0.5", "1.0"]
+    starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0", "--fallen-tilt", "0.5", "1.0",
+              "--episode-s", "6"]
     assert run_train(parse(*common, *starts, "--learning-rate", "2e-4", "--righting", "2", "--mirror", "0.1",
                            "--iterations", "1")) == 0
     stored = json.loads((run_dir / "run.json").read_text())
@@ -420,7 +423,9 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
     assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]
     assert stored["fallen_tilt"] == [0.5, 1.0] and stored["env_cfg"]["fallen_tilt"] == [0.5, 1.0]
+    assert stored["episode_s"] == 6.0 and stored["env_cfg"]["episode_s"] == 6.0
     resumed = resolve_settings(parse(*common, "--iterations", "2", "--resume"))
+    assert resumed["episode_s"] == 6.0
     assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
     assert resumed["learning_rate"] == 2e-4 and resumed["mirror"] == 0.1
     with pytest.raises(UsageError, match="keeps its settings"):

@@ -29,7 +29,8 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
             "terrain": "plane"}
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
-START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting")
+START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
+                  "episode_s")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy: ~6.9k states each, ~12 s
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -85,6 +86,10 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--righting", type=float, default=None, metavar="W",
                         help="add the righting shaping at weight W: W * (phi(s') - phi(s)) for rolling back "
                              "belly-down from a side or the back (default 0: off; hind.pt's get-up segments used 2 and 4)")
+    parser.add_argument("--episode-s", type=float, default=None, metavar="S",
+                        help="training episode length in seconds (default 20); shorter episodes restart more "
+                             "often, so the starts (standing up, coming down) are practised more per iteration; "
+                             "timeouts are bootstrapped, so the policy still values the long run")
     parser.add_argument("--learning-rate", type=float, default=None,
                         help="PPO's starting learning rate; the adaptive schedule moves it from there (default "
                              "1e-3; lower, e.g. 1e-4, for a fine-tune from --init; a resumed run keeps its own)")
@@ -151,6 +156,8 @@ def resolve_settings(args: argparse.Namespace) -> dict:
             raise UsageError(f"--{key.replace('_', '-')} applies to --mode quad only (its bipedal starts)")
     if starts["righting"] is not None and not 0.0 <= starts["righting"] <= 10.0:
         raise UsageError(f"--righting must lie in [0, 10], got {starts['righting']}")
+    if starts["episode_s"] is not None and not 2.0 <= starts["episode_s"] <= 60.0:
+        raise UsageError(f"--episode-s must lie in [2, 60], got {starts['episode_s']}")
     if starts["bank_share"] is not None:
         if not 0.0 <= starts["bank_share"] <= 1.0:
             raise UsageError(f"--bank-share must lie in [0, 1], got {starts['bank_share']}")
@@ -232,7 +239,8 @@ def make_env(settings: dict, seed: int):
                        fallen_tilt=tuple(settings.get("fallen_tilt") or (1.0, 1.0)),
                        start_bank=str(settings["run_dir"] / HANDOVER_BANK) if settings.get("handover_from") else None,
                        start_bank_share=settings["bank_share"] if settings.get("bank_share") is not None else 0.5,
-                       righting=settings.get("righting") or 0.0)
+                       righting=settings.get("righting") or 0.0,
+                       episode_s=settings.get("episode_s") or 20.0)
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)
