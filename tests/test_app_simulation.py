@@ -1,10 +1,14 @@
 """The app's live simulation: one control step per call, pushes, live mode switches, terrain
 changes and recovery from an unstable state, all without a browser."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from conftest import hold_pose_policy
 from tumbler_app.app.simulation import LiveSimulation, clamp_command
+
+CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
 
 @pytest.fixture
@@ -118,3 +122,58 @@ def test_a_robot_left_lying_is_put_back_on_its_feet(sim):
     for _ in range(25):
         report = sim.step([0, 0, 0])
     assert report.upright and 0.2 < sim.data.qpos[2] < 0.4
+
+
+def _three_modes():
+    return LiveSimulation({m: hold_pose_policy for m in ("hind", "front", "quad")}, "hind", "plane")
+
+
+def test_hind_to_front_goes_through_quad_for_a_second():
+    from tumbler_app.sim.modes import VIA_QUAD_S
+    sim = _three_modes()
+    sim.step([0, 0, 0])
+    sim.set_mode("front")
+    assert sim.mode == "quad" and sim.pending_mode == "front"
+    assert sim.controller.policy is sim.policies["quad"]
+    events = sim.take_events()
+    assert [e.text for e in events if e.kind == "mode"] == ["mode hind -> quad (on the way to front)"]
+    steps = 0
+    while sim.mode == "quad":
+        events += sim.step([0, 0, 0]).events
+        steps += 1
+    assert steps == pytest.approx(VIA_QUAD_S / 0.02, abs=1) and sim.pending_mode is None
+    assert sim.controller.policy is sim.policies["front"]
+    assert [e.text for e in events if e.kind == "mode"][-1] == "mode quad -> front"
+
+
+def test_a_new_request_or_a_reset_settles_a_switch_on_its_way():
+    sim = _three_modes()
+    sim.set_mode("front")
+    sim.set_mode("quad")          # the user changed their mind: stay on four legs
+    for _ in range(100):
+        sim.step([0, 0, 0])
+    assert sim.mode == "quad" and sim.pending_mode is None
+    sim.set_mode("hind")
+    sim.set_mode("front")
+    sim.reset("button")           # back in the quadruped stance: the target takes over at once
+    assert sim.mode == "front" and sim.pending_mode is None
+
+
+@pytest.mark.skipif(not all((CHECKPOINTS / f"{m}.pt").is_file() for m in ("hind", "front", "quad")),
+                    reason="needs the shipped hind, front and quad policies")
+@pytest.mark.parametrize("start, target", [("hind", "front"), ("front", "hind")])
+def test_the_shipped_robot_rears_up_the_other_way_without_a_fall(start, target):
+    from tumbler_app.learn.checkpoint import load_policy
+    policies = {m: load_policy(CHECKPOINTS / f"{m}.pt") for m in ("hind", "front", "quad")}
+    sim = LiveSimulation(policies, start, "plane")
+    for _ in range(150):                           # stand up in the start mode
+        report = sim.step([0.2, 0, 0])
+    assert report.upright and report.mode == start
+    sim.set_mode(target)
+    kinds, modes = [], []
+    for _ in range(250):                           # 1 s on four legs, then 4 s to rear up
+        report = sim.step([0.2, 0, 0])
+        kinds += [e.kind for e in report.events]
+        modes.append(report.mode)
+    assert modes[0] == "quad" and modes[-1] == target
+    assert "reset" not in kinds and "fall" not in kinds and report.upright and not report.fallen

@@ -160,3 +160,17 @@ def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
         assert main(["eval", "--suite", "recovery", "--mode", "hind", "--checkpoint", str(SHIPPED_HIND),
                      "--out", str(tmp_path), *bad]) != 0
     assert main(["eval", "--suite", "survival", "--mode", "hind", "--roll", "0.5", "--out", str(tmp_path)]) != 0
+
+
+@pytest.mark.skipif(not all((SHIPPED_QUAD.parent / f"{m}.pt").is_file() for m in ("hind", "front")),
+                    reason="needs the shipped hind, front and quad policies")
+def test_transitions_suite_switches_the_shipped_policies(tmp_path):
+    out = tmp_path / "transitions.json"
+    assert main(["eval", "--suite", "transitions", "--mode", "quad", "--checkpoints", str(SHIPPED_QUAD.parent),
+                 "--agents", "16", "--json", str(out), "--out", str(tmp_path / "results")]) == 0
+    result = json.loads(out.read_text())
+    assert set(result["rates"]) == {"quad->hind", "hind->quad", "quad->front", "front->quad"}
+    assert all(rate >= 0.8 for rate in result["rates"].values()), result["rates"]
+    # the bipedal policies never learned to take over from each other; via quad they can
+    via, direct = result["via_quad"]["rates"], result["via_quad"]["direct_rates"]
+    assert via["hind->front"] >= direct["hind->front"] + 0.4 and via["front->hind"] >= direct["front->hind"] + 0.4

@@ -157,6 +157,8 @@ class TumblerApp:
         self.readouts.add_events(report.events)
         self.rerun.log_step(report)
         for event in report.events:
+            if event.kind == "mode":   # a hind <-> front switch finishes on its own, after quad
+                self.panel.show_mode(report.mode)
             self.events.append(event)
             self.counts[event.kind] += 1
             log.info("event: %s", event.text)

@@ -14,7 +14,7 @@ import numpy as np
 from .. import balance, control
 from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
 from ..sim.env import CONTROL_DT, MAX_QVEL
-from ..sim.modes import get_mode, heading_yaw
+from ..sim.modes import VIA_QUAD_S, get_mode, heading_yaw
 from ..sim.spawn import place_on_ground
 from ..sim.observations import COMMAND_SCALE, OBS_DIM
 from .scene import BalanceMarkers
@@ -25,9 +25,10 @@ COMMAND_HIGH = np.array([1.0, 1.0, 1.0])
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
 QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
 # hind.pt gets up from a side or the back (recovery suite: 1.00 within 6 s, mean 1.5 s); front.pt
-# does not and quad.pt rarely does, so a robot still lying after the suite's 6 s is put back on its
+# does not and quad.pt 72% of the time, so a robot still lying after the suite's 6 s is put back on its
 # feet rather than left for the user to notice.
 AUTO_RESET_S = 6.0
+BIPEDAL = ("hind", "front")
 
 
 def _on_four_feet(truth) -> bool:
@@ -86,6 +87,7 @@ class LiveSimulation:
         self.sim_time = 0.0
         self.model_version = 0          # bumps when the terrain (hence the MjModel) changes
         self._events: list[Event] = []
+        self._via_quad = None            # (target mode, sim time to switch) of a hind <-> front switch
         self._build(terrain)
         self.reset("start")
 
@@ -107,18 +109,36 @@ class LiveSimulation:
         self._fell = False
         self._lying_since = None
         self._emit("reset", f"reset ({reason})", reason=reason)
+        if self._via_quad is not None:   # back in the quadruped stance: the target can rear up now
+            self._switch(self._via_quad[0])
+
+    @property
+    def pending_mode(self) -> str | None:
+        """The bipedal mode a hind <-> front switch is heading for while quad brings the robot down."""
+        return self._via_quad[0] if self._via_quad is not None else None
 
     def set_mode(self, mode: str) -> None:
-        """Swap the policy live: the robot keeps its state and transitions."""
+        """Swap the policy live: the robot keeps its state and transitions.  Hind <-> front goes
+        down onto four legs with the quad policy first (VIA_QUAD_S), then rears up the other way."""
         if mode not in self.policies:
             raise ValueError(f"mode {mode!r} has no checkpoint")
+        self._via_quad = None            # a new request replaces one still on its way
         if mode == self.mode:
             return
+        if {self.mode, mode} == set(BIPEDAL) and "quad" in self.policies:
+            self._switch("quad", on_the_way_to=mode)
+            self._via_quad = (mode, self.sim_time + VIA_QUAD_S)
+            return
+        self._switch(mode)
+
+    def _switch(self, mode: str, **data) -> None:
+        self._via_quad = None
         previous, self.mode = self.mode, mode
         self.controller.set_policy(self.policies[mode])
         # "upright" means another body axis in the new mode: a transition is not a fall
         self._fallen, self._fell = None, False
-        self._emit("mode", f"mode {previous} -> {mode}", previous=previous, mode=mode)
+        via = f" (on the way to {data['on_the_way_to']})" if data else ""
+        self._emit("mode", f"mode {previous} -> {mode}{via}", previous=previous, mode=mode, **data)
 
     def set_terrain(self, terrain: str) -> None:
         if terrain == self.terrain:
@@ -158,6 +178,8 @@ class LiveSimulation:
         self.step_count += 1
         self.sim_time += CONTROL_DT
         self._track_falls(truth)
+        if self._via_quad is not None and self.sim_time >= self._via_quad[1]:
+            self._switch(self._via_quad[0])
         if self._unstable():
             self._emit("unstable", "simulation went unstable (NaN or huge velocity): robot reset")
             self.reset("unstable")

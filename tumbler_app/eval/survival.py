@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..sim.env import CONTROL_DT
+from ..sim.modes import VIA_QUAD_S
 from .rollout import PostureTracker, Runner, eval_env, random_kick
 
 BARS = {"hind": 0.95, "front": 0.90, "quad": 0.99}
@@ -76,32 +77,47 @@ def velocity_tracking(policy, mode: str, agents: int = 100, seed: int = 1, settl
             "vx_rmse": float(np.sqrt((e[:, keep] ** 2).mean())), "tracked_agents": int(keep.sum())}
 
 
-def transitions(policies: dict, agents: int = 100, seed: int = 0, before_s: float = 5.0, after_s: float = 6.0) -> dict:
+def transitions(policies: dict, agents: int = 100, seed: int = 0, before_s: float = 5.0, after_s: float = 6.0,
+                via_quad_s: float = VIA_QUAD_S) -> dict:
     """Switch a walking agent's policy mid-episode; success = standing in the new mode at the end
-    with no trunk/thigh/calf contact after the switch."""
+    with no trunk/thigh/calf contact after the switch.  `rates` holds the issue's four switches;
+    `via_quad` the hind <-> front switches the app makes, with the quad policy in between for
+    via_quad_s (from the switch on, every contact counts), and the same switches made directly."""
     pairs = [("quad", "hind"), ("hind", "quad"), ("quad", "front"), ("front", "quad")]
-    rates = {}
-    for a, b in pairs:
-        if a not in policies or b not in policies:
-            rates[f"{a}->{b}"] = None
-            continue
-        env = eval_env(a, agents, seed=seed)
-        rng = np.random.default_rng(seed)
-        run = Runner(env, policies[a])
-        cmd = np.zeros((agents, 3))
-        cmd[:, 0] = rng.uniform(0.0, 0.4, agents)
-        env.set_commands(np.arange(agents), cmd)
-        for t in range(int(before_s / CONTROL_DT)):
-            run.step()
-        run.policy = policies[b]
-        track = PostureTracker(b, agents)
-        for t in range(int(after_s / CONTROL_DT)):
+    rates = {f"{a}->{b}": _switch_rate(policies, a, b, agents, seed, before_s, after_s) for a, b in pairs}
+    bipedal = [("hind", "front"), ("front", "hind")]
+    via = {f"{a}->{b}": _switch_rate(policies, a, b, agents, seed, before_s, after_s, via_quad_s) for a, b in bipedal}
+    direct = {f"{a}->{b}": _switch_rate(policies, a, b, agents, seed, before_s, after_s) for a, b in bipedal}
+    return {"suite": "transitions", "agents": agents, "rates": rates,
+            "via_quad": {"seconds": via_quad_s, "rates": via, "direct_rates": direct}}
+
+
+def _switch_rate(policies: dict, a: str, b: str, agents: int, seed: int, before_s: float, after_s: float,
+                 via_quad_s: float = 0.0) -> float | None:
+    """Walk agents in mode a (forward commands U(0, 0.4) m/s) for before_s, then hand over to b,
+    optionally through the quad policy for via_quad_s; the share standing in b at the end."""
+    needed = {a, b} | ({"quad"} if via_quad_s > 0 else set())
+    if not needed <= set(policies):
+        return None
+    env = eval_env(a, agents, seed=seed)
+    rng = np.random.default_rng(seed)
+    run = Runner(env, policies[a])
+    cmd = np.zeros((agents, 3))
+    cmd[:, 0] = rng.uniform(0.0, 0.4, agents)
+    env.set_commands(np.arange(agents), cmd)
+    for t in range(int(before_s / CONTROL_DT)):
+        run.step()
+    track = PostureTracker(b, agents)
+    handovers = ([("quad", via_quad_s)] if via_quad_s > 0 else []) + [(b, after_s)]
+    t = 0
+    for mode, seconds in handovers:
+        run.policy = policies[mode]
+        for _ in range(int(round(seconds / CONTROL_DT))):
             q = run.step()
             track.update(q, t)
-        ok = ~track.failed & track.standing(q)
-        rates[f"{a}->{b}"] = float(ok.mean())
-        env.close()
-    return {"suite": "transitions", "agents": agents, "rates": rates}
+            t += 1
+    env.close()
+    return float((~track.failed & track.standing(q)).mean())
 
 
 def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit_s: float = 6.0,

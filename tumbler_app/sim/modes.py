@@ -55,6 +55,11 @@ FRONT = Mode("front", (False, False, True, True), (-1.0, 0.0, 0.0), (0.0, 0.0, 1
              (0.1, -0.6, -1.94, -0.1, -0.6, -1.94, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5))
 
 MODES = {m.name: m for m in (QUAD, HIND, FRONT)}
+# Hind <-> front goes through the quad policy for this long: neither bipedal policy learned to
+# take over from the other.  `tumbler eval --suite transitions` measures it ("via_quad"); with
+# the shipped files, 100 agents, seed 0: hind -> front 0.19 direct, 0.91 / 0.99 / 0.99 via quad
+# for 0.5 / 1.0 / 1.5 s; front -> hind 0.00 direct, 0.91 / 0.93 / 0.91.
+VIA_QUAD_S = 1.0
 
 
 def get_mode(name: str) -> Mode:
