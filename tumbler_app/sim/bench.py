@@ -8,6 +8,7 @@ change on the machine hits both alike."""
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import numpy as np
@@ -50,7 +51,27 @@ def bench(num_envs: int, mode: str = "hind", threads: int = 2, seconds: float = 
             "raw_steps_per_s": round(raw_sps, 1), "ratio": round(env_sps / raw_sps, 3)}
 
 
+def _check_args(args) -> str | None:
+    if args.mode not in ("hind", "front", "quad"):
+        return f"unknown mode {args.mode!r}; choose from hind, front, quad"
+    if min(args.num_envs) <= 0 or args.threads <= 0 or args.iterations <= 0:
+        return "--num-envs, --threads and --iterations must be positive"
+    if args.seconds <= 0:
+        return f"--seconds must be positive, got {args.seconds}"
+    return None
+
+
 def run_bench(args) -> int:
+    problem = _check_args(args)
+    if problem:
+        print(f"tumbler bench: error: {problem}", file=sys.stderr)
+        return 2
+    if args.profile:
+        from ..learn.profile import format_profile, profile_training
+        results = [profile_training(args.mode, n, args.iterations, args.threads, args.precision)
+                   for n in args.num_envs]
+        print(json.dumps({"profiles": results}) if args.json else "\n".join(map(format_profile, results)), flush=True)
+        return 0
     results = []
     for n in args.num_envs:
         r = bench(n, mode=args.mode, threads=args.threads, seconds=args.seconds)
@@ -69,3 +90,8 @@ def add_bench_args(p) -> None:
     p.add_argument("--mode", default="hind")
     p.add_argument("--seconds", type=float, default=6.0, help="measuring time per env count")
     p.add_argument("--json", action="store_true", help="print one JSON line")
+    p.add_argument("--profile", action="store_true",
+                   help="profile a real short training run instead: seconds per iteration in physics, the rest "
+                        "of the env step, the policy forward, rsl-rl's bookkeeping and the PPO update")
+    p.add_argument("--iterations", type=int, default=3, help="--profile: iterations measured after one warm-up")
+    p.add_argument("--precision", choices=("fp32", "bf16"), default="bf16", help="--profile: network precision")
