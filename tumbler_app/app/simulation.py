@@ -25,8 +25,8 @@ COMMAND_HIGH = np.array([1.0, 1.0, 1.0])
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
 QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
 # hind.pt gets up from a side or the back (recovery suite: 1.00 within 6 s, mean 1.5 s); front.pt
-# does not and quad.pt 72% of the time, so a robot still lying after the suite's 6 s is put back on its
-# feet rather than left for the user to notice.
+# does not, quad.pt 72% of the time, so a robot still lying after the suite's 6 s is put back on
+# its feet rather than left for the user to notice.
 AUTO_RESET_S = 6.0
 BIPEDAL = ("hind", "front")
 
