@@ -131,14 +131,15 @@ class LiveSimulation:
             return
         self._switch(mode)
 
-    def _switch(self, mode: str, **data) -> None:
+    def _switch(self, mode: str, on_the_way_to: str | None = None) -> None:
         self._via_quad = None
         previous, self.mode = self.mode, mode
         self.controller.set_policy(self.policies[mode])
         # "upright" means another body axis in the new mode: a transition is not a fall
         self._fallen, self._fell = None, False
-        via = f" (on the way to {data['on_the_way_to']})" if data else ""
-        self._emit("mode", f"mode {previous} -> {mode}{via}", previous=previous, mode=mode, **data)
+        via = f" (on the way to {on_the_way_to})" if on_the_way_to else ""
+        self._emit("mode", f"mode {previous} -> {mode}{via}", previous=previous, mode=mode,
+                   on_the_way_to=on_the_way_to)
 
     def set_terrain(self, terrain: str) -> None:
         if terrain == self.terrain:
