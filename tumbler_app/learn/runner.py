@@ -84,6 +84,9 @@ class TumblerRunner(OnPolicyRunner):
             return None
         data = self.alg.save()
         data["iter"] = done
+        curriculum = getattr(self.env, "curriculum", None)
+        if curriculum is not None:   # levels travel with the weights, so a resume starts where it stopped
+            data["curriculum"] = {k: torch.from_numpy(v) for k, v in curriculum.state().items()}
         data["infos"] = plain_data({**self.run_meta, "iterations": done, "samples": self.logger.samples_done,
                                     "wall_s": self.logger.wall_done_s})
         path = self.run_dir / f"model_{done}.pt"
@@ -102,6 +105,12 @@ class TumblerRunner(OnPolicyRunner):
         except (RuntimeError, KeyError, ValueError) as exc:
             raise CheckpointError(f"{path}: does not fit this run's networks: {str(exc).splitlines()[0]}") from None
         done = int(data["iter"])
+        curriculum = getattr(self.env, "curriculum", None)
+        if curriculum is not None and "curriculum" in data:
+            try:
+                curriculum.load({k: v.numpy() for k, v in data["curriculum"].items()})
+            except ValueError as exc:
+                raise CheckpointError(f"{path}: {exc}") from None
         self.current_learning_iteration = done
         kept = truncate_history(self.run_dir, done)
         self.logger.iterations_done = done
@@ -129,8 +138,29 @@ class TumblerRunner(OnPolicyRunner):
         try:
             self.alg.critic.load_state_dict(critic_state, strict=True)
         except RuntimeError:
-            return "actor (critic shapes differ; fresh critic)"
+            if not self._load_widened_critic(critic_state):
+                return "actor (critic shapes differ; fresh critic)"
+            return "actor and critic (new privileged inputs start at zero weight)"
         return "actor and critic"
+
+    def _load_widened_critic(self, state: dict) -> bool:
+        """A critic trained on fewer privileged inputs (appended last): copy its weights and give
+        the new input columns zero weight, so the value function starts where it was."""
+        own = self.alg.critic.state_dict()
+        if set(own) != set(state):
+            return False
+        first = next(k for k, v in own.items() if k.endswith("weight") and v.dim() == 2)
+        for key, value in state.items():
+            if key == first:
+                if value.shape[0] != own[key].shape[0] or value.shape[1] > own[key].shape[1]:
+                    return False
+            elif value.shape != own[key].shape:
+                return False
+        widened = {k: v.clone() for k, v in state.items()}
+        widened[first] = torch.zeros_like(own[first])
+        widened[first][:, :state[first].shape[1]] = state[first]
+        self.alg.critic.load_state_dict(widened, strict=True)
+        return True
 
     def set_action_std(self, std: float) -> float:
         """Overwrite the Gaussian's std parameter (scalar parameterisation, config.py)."""

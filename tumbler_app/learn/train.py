@@ -30,7 +30,7 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
-                  "episode_s")
+                  "episode_s", "randomization", "push_interval_range", "curriculum_init_level")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy: ~6.9k states each, ~12 s
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -42,6 +42,14 @@ class UsageError(Exception):
 
 
 def add_train_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--recipe", default=None,
+                        help="run a training recipe (learn/recipes/): all its stages as one resumable run in "
+                             "--run-dir (default runs/<recipe>), one folder per stage")
+    parser.add_argument("--stage", default=None, help="with --recipe: run this stage only")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                        help="with --recipe: override a field, e.g. iterations=10, robust.ppo.learning_rate=3e-4, "
+                             "env.terrain=plane (repeatable)")
+    parser.add_argument("--dry-run", action="store_true", help="with --recipe: print the resolved stages and exit")
     parser.add_argument("--mode", choices=MODES, default=None,
                         help="hind / front leg bipedal or quadruped (default hind)")
     parser.add_argument("--num-envs", type=int, default=None, help="parallel environments (default 1024)")
@@ -240,7 +248,11 @@ def make_env(settings: dict, seed: int):
                        start_bank=str(settings["run_dir"] / HANDOVER_BANK) if settings.get("handover_from") else None,
                        start_bank_share=settings["bank_share"] if settings.get("bank_share") is not None else 0.5,
                        righting=settings.get("righting") or 0.0,
-                       episode_s=settings.get("episode_s") or 20.0)
+                       episode_s=settings.get("episode_s") or 20.0,
+                       randomization=settings.get("randomization") or "narrow",
+                       push_interval_range=tuple(settings["push_interval_range"])
+                       if settings.get("push_interval_range") else None,
+                       curriculum_init_level=settings.get("curriculum_init_level") or 0)
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)
@@ -267,6 +279,8 @@ def build_model_card(run_dir: Path, run_meta: dict, train_cfg: dict) -> dict:
     algorithm = {k: v for k, v in train_cfg["algorithm"].items() if k != "class_name"}
     return {
         **{k: run_meta.get(k) for k in ("mode", "ablation", "beta", "seed", "num_envs", "terrain", "precision")},
+        "recipe": run_meta.get("recipe"),
+        "commit": run_meta.get("commit"),
         "iterations": progress.get("iteration", 0),
         "target_iterations": run_meta["iterations"],
         "samples": progress.get("samples", 0),
@@ -341,7 +355,8 @@ def _train(settings: dict) -> int:
                              entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
                              mirror_coef=settings["mirror"])
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
-    run_meta.update(iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
+    run_meta.update(recipe=settings.get("recipe"), commit=settings.get("commit") or git_commit(),
+                    iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
                     mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
@@ -387,8 +402,26 @@ def _train(settings: dict) -> int:
     return 130 if interrupted else 0
 
 
+def git_commit() -> str | None:
+    """The commit of this checkout, "+dirty" when it has uncommitted changes; None outside git."""
+    import subprocess
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
 def run_train(args: argparse.Namespace) -> int:
     try:
+        if getattr(args, "recipe", None) is not None:
+            from tumbler_app.learn.recipe_run import run_recipe
+            return run_recipe(args)
+        if getattr(args, "stage", None) or getattr(args, "overrides", None) or getattr(args, "dry_run", False):
+            raise UsageError("--stage, --set and --dry-run need --recipe")
         settings = resolve_settings(args)
         return _train(settings)
     except UsageError as exc:

@@ -12,7 +12,7 @@ Observation groups returned to rsl-rl (fresh tensors every step):
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import torch
@@ -23,7 +23,8 @@ from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from . import observations as ob
 from .modes import MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
-from .randomization import PRIVILEGED_DR_DIM, DomainRandomization, RandomizationRanges
+from .curriculum import TerrainCurriculum
+from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .spawn import place_on_ground, quat_yaw_pitch_roll
 from .start_bank import draw_bank_states, load_start_bank
 
@@ -32,8 +33,8 @@ SUBSTEPS = 4
 CONTACT_N = 1.0           # a foot is in contact above 1 N
 MAX_QVEL = 100.0          # beyond this (rad/s or m/s) the physics has gone unstable
 # privileged: body vel (3), CoM-CoP base (3), feet heights (4), contacts (4), push xy (2), theta,
-# handle (2), DR parameters
-PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM
+# handle (2), DR parameters, terrain level and ground softness (2)
+PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM + 2
 CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
 # Where episodes start (quadruped stance, the mode's own stance, fallen).  On two legs half the
 # starts are already standing, so balancing tall is practised from the first iteration instead of
@@ -59,9 +60,11 @@ class EnvConfig:
     threads: int = 2
     ablation: str = "none"                 # none | no-r3 | no-r5 (reward groups dropped)
     randomize: bool = True
+    randomization: str = "narrow"          # narrow | wide (sim/randomization.py RANGES)
     noise: bool = True
     pushes: bool = True
-    push_interval_s: float = 8.0
+    push_interval_s: float = 8.0           # each interval x U(0.75, 1.25) ...
+    push_interval_range: tuple | None = None   # ... or, when given, U(lo, hi) seconds
     push_max: float = 1.0                  # m/s velocity kick, random horizontal direction
     episode_s: float = 20.0
     command_interval_s: float = 10.0
@@ -80,7 +83,8 @@ class EnvConfig:
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
     righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
-    latency_substeps: tuple = (0, 3)
+    latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
+    curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
 
     def validate(self) -> None:
         get_mode(self.mode)
@@ -95,8 +99,13 @@ class EnvConfig:
             lo, hi = getattr(self, name)
             if not 0.0 < lo <= hi <= 1.0:
                 raise ValueError(f"{name} must satisfy 0 < lo <= hi <= 1, got {getattr(self, name)}")
-        if not 0 <= self.latency_substeps[0] <= self.latency_substeps[1] <= 2 * SUBSTEPS:
+        if self.randomization not in RANGES:
+            raise ValueError(f"unknown randomization {self.randomization!r}; choose from {', '.join(RANGES)}")
+        latency = self.latency_substeps or RANGES[self.randomization].latency_substeps
+        if not 0 <= latency[0] <= latency[1] <= 2 * SUBSTEPS:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
+        if self.push_interval_range is not None and not 0.5 <= self.push_interval_range[0] <= self.push_interval_range[1]:
+            raise ValueError(f"push_interval_range must satisfy 0.5 <= lo <= hi, got {self.push_interval_range}")
         if self.start_bank is not None and self.mode != "quad":
             raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
         if not 0.0 <= self.start_bank_share <= 1.0:
@@ -130,7 +139,15 @@ class TumblerEnv:
         from .stepper import BatchedPhysics
         self.physics = BatchedPhysics(self.model, n, SUBSTEPS, cfg.threads)
         self.start_bank = load_start_bank(cfg.start_bank, self.physics.nstate) if cfg.start_bank else None
-        ranges = RandomizationRanges(latency_substeps=cfg.latency_substeps) if cfg.randomize else None
+        ranges = None
+        if cfg.randomize:
+            ranges = RANGES[cfg.randomization]
+            if cfg.latency_substeps is not None:
+                ranges = replace(ranges, latency_substeps=tuple(cfg.latency_substeps))
+        self.curriculum = (TerrainCurriculum(n, self.rng, cfg.curriculum_init_level)
+                           if terrain.kind == "mixed" else None)
+        self._survived = np.zeros(n, bool)    # why the rows being reset ended: read by the curriculum
+        self._fell = np.zeros(n, bool)
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting)
         self.q_default = np.array(names.DEFAULT_POSE)
@@ -203,7 +220,11 @@ class TumblerEnv:
         done_rows = np.flatnonzero(dones)
         log = {"/upright": float((q["up_cos"] > 0.8).mean()), "/unstable_resets": float(self.unstable_resets)}
         log.update({f"/reward/{k}": v for k, v in parts.items()})
+        if self.curriculum is not None:
+            log["/terrain_level"] = self.curriculum.mean_level()
         if len(done_rows):
+            self._survived[done_rows] = timed_out[done_rows] & ~terminated[done_rows]
+            self._fell[done_rows] = terminated[done_rows]
             self._reset_rows(done_rows)
             q = self._measure()
             self.roll_potential[done_rows] = roll_potential(q["gravity_body"][done_rows])
@@ -262,7 +283,7 @@ class TumblerEnv:
                 kick = np.stack([np.cos(ang), np.sin(ang)], 1) * mag[:, None]
                 self.physics.state[rows[:, None], self.base_qvel[:2]] += kick
                 self.last_push[rows] = kick
-                self.push_timer[rows] = cfg.push_interval_s * self.rng.uniform(0.75, 1.25, len(rows))
+                self.push_timer[rows] = self._push_intervals(len(rows), first=False)
         self.last_push *= 0.9   # the critic sees a fading memory of the last kick
 
     @property
@@ -392,11 +413,17 @@ class TumblerEnv:
         p[:, 14:16] = self.last_push
         p[:, 16] = q["theta"]
         p[:, 17] = q["handle"] * 4.0
-        p[:, 18:] = self.dr.privileged()
+        p[:, 18:18 + PRIVILEGED_DR_DIM] = self.dr.privileged()
+        if self.curriculum is not None:
+            p[:, 18 + PRIVILEGED_DR_DIM:] = self.curriculum.privileged()
 
     # ---------------------------------------------------------------- resets
     def _reset_rows(self, rows: np.ndarray) -> None:
         cfg = self.config
+        if self.curriculum is not None:
+            self.curriculum.update(rows, self._survived[rows], self._fell[rows])
+            self._survived[rows] = self._fell[rows] = False
+            self.curriculum.apply(self.physics.models, rows)
         self.dr.resample(rows)
         kind = self.rng.choice(3, size=len(rows), p=cfg.reset_shares or RESET_SHARES[self.mode.name])
         states = np.empty((len(rows), self.physics.nstate))
@@ -412,7 +439,7 @@ class TumblerEnv:
         if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
             banked = self.rng.random(len(own)) < cfg.start_bank_share
         if banked.any():
-            xy, _ = self._spawn_xy_yaw(int(banked.sum()))
+            xy, _ = self._spawn_xy_yaw(own[banked])
             own_states[banked] = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy, self.ground,
                                                   self.base_qpos)
         states[kind == 1] = own_states
@@ -432,11 +459,23 @@ class TumblerEnv:
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0
         self._resample_commands(rows)
-        self.push_timer[rows] = cfg.push_interval_s * self.rng.uniform(0.25, 1.25, len(rows))
+        self.push_timer[rows] = self._push_intervals(len(rows), first=True)
 
-    def _spawn_xy_yaw(self, k: int):
-        spread = 2.0 if self.terrain.kind == "uneven" else 0.0
-        xy = self.rng.uniform(-spread, spread, (k, 2))
+    def _push_intervals(self, k: int, first: bool) -> np.ndarray:
+        """Seconds to the next kick; an episode's first one may come sooner, so kicks are not
+        in step with resets."""
+        if self.config.push_interval_range is not None:
+            lo, hi = self.config.push_interval_range
+            return self.rng.uniform(lo / 3 if first else lo, hi, k)
+        return self.config.push_interval_s * self.rng.uniform(0.25 if first else 0.75, 1.25, k)
+
+    def _spawn_xy_yaw(self, rows: np.ndarray):
+        k = len(rows)
+        if self.curriculum is not None:
+            xy = self.curriculum.start_xy(rows)
+        else:
+            spread = 2.0 if self.terrain.kind in ("uneven", "rough", "hills") else 0.0
+            xy = self.rng.uniform(-spread, spread, (k, 2))
         yaw = self.rng.uniform(-np.pi, np.pi, k)
         return xy, yaw
 
@@ -448,7 +487,7 @@ class TumblerEnv:
         st = np.tile(self.physics.state[0] * 0.0, (k, 1))
         if k == 0:
             return st
-        xy, yaw = self._spawn_xy_yaw(k)
+        xy, yaw = self._spawn_xy_yaw(rows)
         if mode_name is None:
             pick = self.rng.integers(0, 2, k)
         else:
@@ -477,7 +516,7 @@ class TumblerEnv:
         st = np.tile(self.physics.state[0] * 0.0, (k, 1))
         if k == 0:
             return st
-        xy, yaw = self._spawn_xy_yaw(k)
+        xy, yaw = self._spawn_xy_yaw(rows)
         biped = [MODES["hind"], MODES["front"]]
         pick = self.rng.integers(0, 2, k)
         f = self.rng.uniform(*self.config.biped_tilt, k)
@@ -510,7 +549,7 @@ class TumblerEnv:
         st = np.tile(self.physics.state[0] * 0.0, (k, 1))
         if k == 0:
             return st
-        xy, yaw = self._spawn_xy_yaw(k)
+        xy, yaw = self._spawn_xy_yaw(rows)
         # drawn only when asked for, so the default starts keep their random stream
         fraction = self.rng.uniform(*self.config.fallen_tilt, k) if self.config.fallen_tilt != (1.0, 1.0) else 1.0
         roll = fraction * self.rng.choice([np.pi / 2, -np.pi / 2, np.pi], k) + self.rng.uniform(-0.3, 0.3, k)

@@ -1,14 +1,17 @@
 """Domain randomisation: per-env physical parameters, sampled at every reset and written into
 that env's own MjModel copy (MuJoCo rollouts accept one model per env).
 
-Ranges (departures from the authors, facts.md §2-3, noted):
-  ground friction U(0.3, 1.25) (authors 0.2: below 0.3 bipedal stepping mostly slips);
-  trunk mass +U(-1, 1) kg (authors +-2 kg on a 5.2 kg trunk; Playground +-1 kg);
-  trunk CoM offset +-3 cm per axis (Playground +-5 cm: too much for a two-legged stance);
-  other link masses x U(0.9, 1.1); motor strength alpha U(0.9, 1.1) per joint;
-  Kp and Kd factors U(0.9, 1.1) per joint; joint (encoder) offsets +-0.02 rad;
-  action latency 0-3 physics steps (0-15 ms; the real Go1 loop has ~12 ms), configurable up to
-  8 steps (two control steps).
+Two sets of ranges.  NARROW is what the first policies trained with (departures from the
+authors' code noted in docs/decisions.md): ground friction U(0.3, 1.25), trunk mass +U(-1, 1) kg,
+trunk CoM +-3 cm, link masses, motor strength, Kp and Kd x U(0.9, 1.1), joint offsets +-0.02 rad,
+latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
+  friction U(0.2, 1.25): the TumblerNet authors' code (legged_gym's friction_range);
+  payload U(-1, 3) kg at a random point of the trunk: Walk These Ways (Margolis & Agrawal 2022);
+  link masses x U(0.8, 1.2), Kp x U(0.8, 1.2), Kd x U(0.5, 2.0): MuJoCo Playground's Go1 joystick
+  task randomises masses 0.9-1.1 and Kp/Kd; the robot issue asks for the wider span;
+  joint damping U(0, 1.0) Nms/rad, friction loss U(0, 0.3) Nm, armature x U(1.0, 1.5): Playground's
+  Go1 randomize (frictionloss, armature), widened to cover other published Go1 models;
+  motor strength U(0.8, 1.2): Walk These Ways; latency 0-20 ms: the Go1 loop's ~12 ms plus margin.
 """
 from __future__ import annotations
 
@@ -31,6 +34,19 @@ class RandomizationRanges:
     kd_factor: tuple = (0.9, 1.1)
     joint_offset_rad: float = 0.02
     latency_substeps: tuple = (0, 3)   # inclusive
+    payload_at_point: bool = False     # the CoM shift follows from the mass put at a trunk point
+    joint_damping: tuple = (0.0, 0.0)  # Nms/rad, added to the model's
+    joint_frictionloss: tuple = (0.0, 0.0)   # Nm
+    armature_scale: tuple = (1.0, 1.0)
+
+
+NARROW = RandomizationRanges()
+WIDE = RandomizationRanges(friction=(0.2, 1.25), trunk_mass_kg=(-1.0, 3.0), payload_at_point=True,
+                           link_mass_scale=(0.8, 1.2), motor_strength=(0.8, 1.2), kp_factor=(0.8, 1.2),
+                           kd_factor=(0.5, 2.0), latency_substeps=(0, 4), joint_damping=(0.0, 1.0),
+                           joint_frictionloss=(0.0, 0.3), armature_scale=(1.0, 1.5))
+RANGES = {"narrow": NARROW, "wide": WIDE}
+TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 
 class DomainRandomization:
@@ -58,6 +74,14 @@ class DomainRandomization:
         self.kd_factor = np.ones((n, 12))
         self.joint_offset = np.zeros((n, 12))
         self.latency = np.zeros(n, dtype=int)
+        joints = base.actuator_trnid[actuator_ids, 0]
+        self.dofs = base.jnt_dofadr[joints]
+        self.damping0 = base.dof_damping[self.dofs].copy()
+        self.frictionloss0 = base.dof_frictionloss[self.dofs].copy()
+        self.armature0 = base.dof_armature[self.dofs].copy()
+        self.joint_damping = np.zeros(n)
+        self.joint_frictionloss = np.zeros(n)
+        self.armature_scale = np.ones(n)
 
     def resample(self, rows: np.ndarray) -> None:
         r = self.ranges
@@ -75,6 +99,17 @@ class DomainRandomization:
         self.latency[rows] = self.rng.integers(r.latency_substeps[0], r.latency_substeps[1] + 1, k)
         link_scale = u(*r.link_mass_scale, (k, len(self.links)))
         b = self.base
+        if r.payload_at_point:
+            # a point mass p at r moves the trunk's CoM by p (r - c) / (M + p)
+            point = u(-1.0, 1.0, (k, 3)) * np.array(TRUNK_HALF_M)
+            mass = b.body_mass[self.trunk]
+            p = self.trunk_mass_offset[rows]
+            self.trunk_com_offset[rows] = p[:, None] * (point - b.body_ipos[self.trunk]) / (mass + p)[:, None]
+        if r.joint_damping != (0.0, 0.0) or r.joint_frictionloss != (0.0, 0.0) or r.armature_scale != (1.0, 1.0):
+            # drawn only when asked for, so the narrow ranges keep their random stream
+            self.joint_damping[rows] = u(*r.joint_damping, k)
+            self.joint_frictionloss[rows] = u(*r.joint_frictionloss, k)
+            self.armature_scale[rows] = u(*r.armature_scale, k)
         for j, i in enumerate(rows):
             m = self.models[i]
             m.geom_friction[self.floor, 0] = self.friction[i]
@@ -86,15 +121,20 @@ class DomainRandomization:
             m.actuator_gainprm[self.act, 0] = kp
             m.actuator_biasprm[self.act, 1] = -kp
             m.actuator_biasprm[self.act, 2] = -kd
+            m.dof_damping[self.dofs] = self.damping0 + self.joint_damping[i]
+            m.dof_frictionloss[self.dofs] = self.frictionloss0 + self.joint_frictionloss[i]
+            m.dof_armature[self.dofs] = self.armature0 * self.armature_scale[i]
 
     def privileged(self) -> np.ndarray:
-        """(N, 21) for the critic: friction, trunk mass offset, trunk CoM offset (3), motor
-        strengths (12), mean Kp and Kd factors, mean |joint offset|, latency; scaled to ~unit size."""
+        """(N, 24) for the critic: friction, trunk mass offset, trunk CoM offset (3), motor
+        strengths (12), mean Kp and Kd factors, mean |joint offset|, latency, joint damping,
+        friction loss, armature scale; scaled to ~unit size."""
         return np.concatenate([
             self.friction[:, None], self.trunk_mass_offset[:, None], self.trunk_com_offset * 10.0,
             self.motor_strength, self.kp_factor.mean(1, keepdims=True), self.kd_factor.mean(1, keepdims=True),
             np.abs(self.joint_offset).mean(1, keepdims=True) * 10.0, self.latency[:, None] * 0.005 * 10.0,
+            self.joint_damping[:, None], self.joint_frictionloss[:, None] * 3.0, self.armature_scale[:, None],
         ], axis=1)
 
 
-PRIVILEGED_DR_DIM = 1 + 1 + 3 + 12 + 2 + 1 + 1
+PRIVILEGED_DR_DIM = 1 + 1 + 3 + 12 + 2 + 1 + 1 + 3

@@ -1,0 +1,113 @@
+"""`tumbler train --recipe NAME`: run a recipe's stages (learn/recipes/) one after the other in
+<run dir>/<stage>, each a normal run dir (run.json, model_*.pt, progress.json).  A finished stage
+is skipped, an unfinished one resumed, so the whole recipe is one resumable run."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from tumbler_app.learn.config import ENTROPY_COEF
+from tumbler_app.learn.progress import read_progress
+from tumbler_app.learn.recipes import Recipe, Stage, as_dict, get_recipe, override
+from tumbler_app.learn.runner import list_checkpoints, newest_checkpoint
+from tumbler_app.learn.train import UsageError, _device, _train, git_commit
+
+REPO = Path(__file__).resolve().parents[2]
+CLI_ONLY = ("mode", "num_envs", "iterations", "seed", "ablation", "beta", "terrain", "precision", "init",
+            "entropy_coef", "reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
+            "episode_s", "learning_rate", "mirror", "action_std", "resume")
+
+
+def resolve_recipe(args) -> tuple[Recipe, list[Stage]]:
+    given = [f"--{k.replace('_', '-')}" for k in CLI_ONLY if getattr(args, k, None) not in (None, False)]
+    if given:
+        raise UsageError(f"{', '.join(given)}: a recipe sets these itself; change them with --set")
+    try:
+        recipe = get_recipe(args.recipe)
+        for assignment in args.overrides:
+            recipe = override(recipe, assignment)
+        stages = [recipe.stage(args.stage)] if args.stage else list(recipe.stages)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    for stage in recipe.stages:
+        _validate(recipe, stage)
+    return recipe, stages
+
+
+def _validate(recipe: Recipe, stage: Stage) -> None:
+    from tumbler_app.sim.env import EnvConfig
+    if stage.iterations <= 0 or stage.num_envs <= 0:
+        raise UsageError(f"stage {stage.name}: iterations and num_envs must be positive")
+    if stage.ppo.precision not in ("fp32", "bf16"):
+        raise UsageError(f"stage {stage.name}: precision must be fp32 or bf16, got {stage.ppo.precision!r}")
+    if not 1e-6 <= stage.ppo.learning_rate <= 1e-2:
+        raise UsageError(f"stage {stage.name}: learning_rate must lie in [1e-6, 1e-2]")
+    env = {k: v for k, v in vars(stage.env).items() if v is not None and k not in ("handover_from", "bank_share")}
+    try:
+        EnvConfig(mode=recipe.mode, num_envs=stage.num_envs, **env).validate()
+    except (ValueError, TypeError) as exc:
+        raise UsageError(f"stage {stage.name}: {exc}") from None
+    if stage.init not in ("fresh", "previous") and not _path(stage.init).is_file():
+        raise UsageError(f"stage {stage.name}: init {stage.init}: no such file")
+    if stage.init == "previous" and recipe.stages.index(stage) == 0:
+        raise UsageError(f"stage {stage.name}: the first stage cannot start from a previous one")
+
+
+def _path(text: str) -> Path:
+    p = Path(text)
+    return p if p.is_absolute() or p.exists() else REPO / p
+
+
+def _done(stage_dir: Path, stage: Stage) -> bool:
+    progress = read_progress(stage_dir) if stage_dir.is_dir() else None
+    return bool(progress) and progress.get("iteration", 0) >= stage.iterations and (stage_dir / "policy.pt").is_file()
+
+
+def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
+    stage_dir = base / stage.name
+    resume = bool(list_checkpoints(stage_dir))
+    init = None
+    if not resume and stage.init == "previous":
+        previous = recipe.stages[recipe.stages.index(stage) - 1]
+        init = newest_checkpoint(base / previous.name)
+        if init is None:
+            raise UsageError(f"stage {stage.name} starts from stage {previous.name}, which has no checkpoint in "
+                             f"{base / previous.name}; run it first, or --set {stage.name}.init=PATH")
+    elif not resume and stage.init != "fresh":
+        init = _path(stage.init)
+    env = {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(stage.env).items()}
+    if env["handover_from"]:
+        env["handover_from"] = [str(_path(p)) for p in env["handover_from"]]
+    return {
+        "run_dir": stage_dir, "threads": args.threads or os.cpu_count() or 1, "save_minutes": args.save_minutes,
+        "keep": args.keep, "resume": resume, "device": _device(getattr(args, "device", "cpu")),
+        "init": init, "checkpoint": newest_checkpoint(stage_dir) if resume else None,
+        "action_std": stage.ppo.action_std if not resume else None,
+        "mode": recipe.mode, "num_envs": stage.num_envs, "iterations": stage.iterations, "seed": stage.seed,
+        "ablation": "none", "beta": stage.ppo.beta, "terrain": stage.env.terrain, "precision": stage.ppo.precision,
+        "entropy_coef": stage.ppo.entropy_coef if stage.ppo.entropy_coef is not None else ENTROPY_COEF[recipe.mode],
+        "learning_rate": stage.ppo.learning_rate, "mirror": stage.ppo.mirror, **{k: v for k, v in env.items()
+                                                                                  if k != "terrain"},
+        "recipe": {"name": recipe.name, "stage": stage.name, "stages": as_dict(recipe)["stages"]},
+        "commit": git_commit(),
+    }
+
+
+def run_recipe(args) -> int:
+    recipe, stages = resolve_recipe(args)
+    base = args.run_dir or Path("runs") / recipe.name
+    if args.dry_run:
+        print(json.dumps({"recipe": recipe.name, "mode": recipe.mode, "run_dir": str(base),
+                          "stages": [as_dict(recipe)["stages"][recipe.stages.index(s)] for s in stages]}, indent=2))
+        return 0
+    for stage in stages:
+        stage_dir = base / stage.name
+        if _done(stage_dir, stage):
+            print(f"recipe {recipe.name}: stage {stage.name} is done ({stage_dir}); skipped", flush=True)
+            continue
+        print(f"recipe {recipe.name}: stage {stage.name}, {stage.iterations} iterations, in {stage_dir}", flush=True)
+        code = _train(stage_settings(args, recipe, stage, Path(base)))
+        if code != 0:
+            return code
+    return 0

@@ -1,0 +1,142 @@
+"""Training recipes: a mode's training as a list of named stages, each a frozen dataclass, in the
+style of MuJoCo Playground's `default_config()` per task.  One module per mode holds its recipes;
+`tumbler train --recipe NAME` runs them (learn/train.py).
+
+A stage's `init` is "fresh" (random weights), "previous" (the stage before it in the recipe) or a
+path relative to the repository (a kept training checkpoint, never a shipped file that a recipe
+overwrites)."""
+from __future__ import annotations
+
+import ast
+import dataclasses
+from dataclasses import dataclass, field, fields, replace
+
+
+@dataclass(frozen=True)
+class EnvStage:
+    """The env of a stage: sim/env.py EnvConfig fields of the same names."""
+    terrain: str = "plane"
+    randomization: str = "narrow"
+    push_interval_range: tuple | None = None
+    reset_shares: tuple | None = None
+    biped_tilt: tuple | None = None
+    fallen_tilt: tuple | None = None
+    handover_from: tuple | None = None
+    bank_share: float | None = None
+    righting: float | None = None
+    episode_s: float | None = None
+    curriculum_init_level: int | None = None
+
+
+@dataclass(frozen=True)
+class PPOStage:
+    learning_rate: float = 1e-3
+    entropy_coef: float | None = None      # None: the mode's (learn/config.py ENTROPY_COEF)
+    mirror: float = 0.0
+    beta: float = 0.5
+    action_std: float | None = None
+    precision: str = "bf16"
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    iterations: int
+    init: str = "previous"
+    env: EnvStage = field(default_factory=EnvStage)
+    ppo: PPOStage = field(default_factory=PPOStage)
+    num_envs: int = 1024
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Recipe:
+    name: str
+    mode: str
+    stages: tuple
+    note: str = ""
+
+    def stage(self, name: str) -> Stage:
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise ValueError(f"recipe {self.name} has no stage {name!r}; its stages: "
+                         f"{', '.join(s.name for s in self.stages)}")
+
+
+def recipes() -> dict:
+    from . import front, hind, quad
+    found = {}
+    for module in (hind, front, quad):
+        for recipe in module.RECIPES():
+            found[recipe.name] = recipe
+    return found
+
+
+def get_recipe(name: str) -> Recipe:
+    known = recipes()
+    if name not in known:
+        raise ValueError(f"unknown recipe {name!r}; choose from {', '.join(sorted(known))}")
+    return known[name]
+
+
+def _parse_value(text: str, current):
+    """A --set value in the type of the field it replaces."""
+    if text in ("None", "none", "null"):
+        return None
+    try:
+        value = ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        value = text
+    if isinstance(current, bool) or isinstance(value, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"expected True or False, got {text!r}")
+        return value
+    if isinstance(current, float) and isinstance(value, int):
+        return float(value)
+    if isinstance(value, list):
+        value = tuple(value)
+    if current is not None and not isinstance(value, type(current)):
+        raise ValueError(f"expected a {type(current).__name__}, got {text!r}")
+    return value
+
+
+def override(recipe: Recipe, assignment: str) -> Recipe:
+    """Apply one `--set [STAGE.]path=value`, e.g. `iterations=10`, `robust.ppo.learning_rate=3e-4`,
+    `env.terrain=plane` (a path without a stage applies to every stage)."""
+    if "=" not in assignment:
+        raise ValueError(f"--set {assignment!r}: expected key=value")
+    key, text = assignment.split("=", 1)
+    parts = key.strip().split(".")
+    names = [s.name for s in recipe.stages]
+    targets = names
+    if parts[0] in names:
+        targets, parts = [parts[0]], parts[1:]
+    if not parts:
+        raise ValueError(f"--set {assignment!r}: no field named")
+    stages = []
+    for s in recipe.stages:
+        stages.append(_set_path(s, parts, text, assignment) if s.name in targets else s)
+    return replace(recipe, stages=tuple(stages))
+
+
+def _set_path(obj, parts: list, text: str, assignment: str):
+    known = {f.name for f in fields(obj)}
+    if parts[0] not in known:
+        raise ValueError(f"--set {assignment!r}: {type(obj).__name__} has no field {parts[0]!r}; "
+                         f"its fields: {', '.join(sorted(known))}")
+    current = getattr(obj, parts[0])
+    if len(parts) > 1:
+        if not dataclasses.is_dataclass(current):
+            raise ValueError(f"--set {assignment!r}: {parts[0]} has no fields")
+        return replace(obj, **{parts[0]: _set_path(current, parts[1:], text, assignment)})
+    if dataclasses.is_dataclass(current):
+        raise ValueError(f"--set {assignment!r}: {parts[0]} is a group; name one of its fields")
+    try:
+        return replace(obj, **{parts[0]: _parse_value(text, current)})
+    except ValueError as exc:
+        raise ValueError(f"--set {assignment!r}: {exc}") from None
+
+
+def as_dict(recipe: Recipe) -> dict:
+    return dataclasses.asdict(recipe)

@@ -1,0 +1,34 @@
+"""Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
+stage on the mixed ground with wide randomisation.  `hind-robust`: the robust stage alone, from
+the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights
+of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
+change what this recipe starts from)."""
+from __future__ import annotations
+
+from . import EnvStage, PPOStage, Recipe, Stage
+
+# Getting up and standing are practised every episode: a share of the starts are fallen poses,
+# with the righting shaping (rewards.roll_potential) and the mirror loss that taught hind.pt to
+# get up (docs/decisions.md).
+GETUP_ENV = dict(reset_shares=(0.3, 0.4, 0.3), fallen_tilt=(0.5, 1.0), righting=4.0)
+ROBUST_ENV = EnvStage(terrain="mixed", randomization="wide", push_interval_range=(5.0, 15.0),
+                      curriculum_init_level=3, **GETUP_ENV)
+ROBUST_PPO = PPOStage(learning_rate=1e-4, mirror=0.1)
+
+
+def default_config() -> Recipe:
+    return Recipe("hind", "hind", (
+        Stage("flat", 1500, init="fresh"),
+        Stage("getup", 1500, env=EnvStage(**GETUP_ENV), ppo=PPOStage(learning_rate=1e-4, mirror=0.1)),
+        Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
+    ))
+
+
+def robust_config() -> Recipe:
+    return Recipe("hind-robust", "hind", (
+        Stage("robust", 3000, init="checkpoints/base/hind-flat.pt", env=ROBUST_ENV, ppo=ROBUST_PPO),
+    ), note="starts from the flat-ground hind policy's kept resume state")
+
+
+def RECIPES():
+    return default_config(), robust_config()

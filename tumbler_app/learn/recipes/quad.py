@@ -1,0 +1,32 @@
+"""Quadruped recipes: `quad` from scratch (walking, then coming down from every bipedal tilt,
+then taking over mid-stride from recorded hind and front policies), `quad-robust` from the kept
+resume state of the flat-ground quad policy, with fallen starts so it learns to get up."""
+from __future__ import annotations
+
+from . import EnvStage, PPOStage, Recipe, Stage
+
+HANDOVER = ("checkpoints/front.pt", "checkpoints/hind.pt")
+COMEDOWN_ENV = dict(reset_shares=(0.5, 0.4, 0.1), biped_tilt=(0.8, 1.0))
+ROBUST_ENV = EnvStage(terrain="mixed", randomization="wide", push_interval_range=(5.0, 15.0),
+                      curriculum_init_level=3, reset_shares=(0.4, 0.3, 0.3), biped_tilt=(0.3, 1.0),
+                      fallen_tilt=(0.5, 1.0), righting=2.0)
+
+
+def default_config() -> Recipe:
+    return Recipe("quad", "quad", (
+        Stage("walk", 1000, init="fresh", ppo=PPOStage()),
+        Stage("comedown", 500, env=EnvStage(**COMEDOWN_ENV), ppo=PPOStage(learning_rate=1e-4)),
+        Stage("handover", 300, env=EnvStage(handover_from=HANDOVER, bank_share=0.8, **COMEDOWN_ENV),
+              ppo=PPOStage(learning_rate=1e-4)),
+        Stage("robust", 3000, env=ROBUST_ENV, ppo=PPOStage(learning_rate=1e-4)),
+    ))
+
+
+def robust_config() -> Recipe:
+    return Recipe("quad-robust", "quad", (
+        Stage("robust", 3000, init="checkpoints/base/quad-flat.pt", env=ROBUST_ENV, ppo=PPOStage(learning_rate=1e-4)),
+    ), note="starts from the flat-ground quad policy's kept resume state")
+
+
+def RECIPES():
+    return default_config(), robust_config()
