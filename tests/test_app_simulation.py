@@ -177,3 +177,24 @@ def test_the_shipped_robot_rears_up_the_other_way_without_a_fall(start, target):
         modes.append(report.mode)
     assert modes[0] == "quad" and modes[-1] == target
     assert "reset" not in kinds and "fall" not in kinds and report.upright and not report.fallen
+
+
+@pytest.mark.parametrize("mode", ["front"])
+def test_a_fallen_bipedal_robot_is_got_up_by_the_quad_policy_and_rears_up_again(mode):
+    """The shipped front policy cannot get up by itself: lying, it hands over to quad.pt, which
+    gets the robot onto four feet, and front.pt then rears up again, with no reset."""
+    from tumbler_app.learn.checkpoint import load_policy
+    policies = {m: load_policy(CHECKPOINTS / f"{m}.pt") for m in (mode, "quad")}
+    sim = LiveSimulation(policies, mode, "plane")
+    sim.step([0, 0, 0])
+    sim.data.qpos[3:7] = (0.7071, 0.7071, 0.0, 0.0)      # on its side, 0.2 m up
+    sim.data.qpos[2] = 0.2
+    texts, modes = [], []
+    for _ in range(int(10.0 / 0.02)):
+        report = sim.step([0, 0, 0])
+        texts += [e.text for e in report.events]
+        modes.append(report.mode)
+    assert f"mode {mode} -> quad (getting up for {mode})" in texts
+    assert f"mode quad -> {mode}" in texts
+    assert not any(t.startswith("reset (lay") for t in texts)
+    assert report.mode == mode and report.upright

@@ -78,7 +78,8 @@ def test_knee_contact_is_detected(model):
     assert not contacts[0]        # the trunk does not
 
 
-@pytest.mark.parametrize("terrain", ["plane", "slope", "slope10", "uneven4", "uneven8", "soft"])
+@pytest.mark.parametrize("terrain", ["plane", "slope", "slope10", "uneven4", "uneven8", "rough4", "hills", "soft",
+                                     "mixed"])
 def test_terrains_compile_and_ground_height_matches(terrain):
     m = build_model(terrain)
     spec = parse_terrain(terrain)
@@ -92,7 +93,9 @@ def test_terrains_compile_and_ground_height_matches(terrain):
         geomid = np.zeros(1, np.int32)
         dist = mujoco.mj_ray(m, d, np.array([x, y, 2.0]), np.array([0, 0, -1.0]), None, 1, -1, geomid)
         assert geomid[0] == floor
-        assert 2.0 - dist == pytest.approx(float(h(x, y)), abs=0.01 if "uneven" in terrain else 1e-6)
+        # MuJoCo's heightfield is triangles, GroundHeight bilinear: they agree within a cell's bend
+        rough = spec.kind in ("uneven", "rough", "hills", "mixed")
+        assert 2.0 - dist == pytest.approx(float(h(x, y)), abs=0.01 if rough else 1e-6)
 
 
 @pytest.mark.parametrize("bad", ["grass", "uneven", "slope90", "uneven50"])

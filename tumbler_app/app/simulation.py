@@ -14,6 +14,7 @@ import numpy as np
 from .. import balance, control
 from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
 from ..sim.env import CONTROL_DT, MAX_QVEL
+from ..sim.getup import GetUpHandover
 from ..sim.modes import VIA_QUAD_S, get_mode, heading_yaw
 from ..sim.spawn import place_on_ground
 from ..sim.observations import COMMAND_SCALE, OBS_DIM
@@ -24,10 +25,9 @@ COMMAND_LOW = np.array([-1.0, -1.0, -1.0])
 COMMAND_HIGH = np.array([1.0, 1.0, 1.0])
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
 QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
-# hind.pt gets up from a side or the back (recovery suite: 1.00 within 6 s, mean 1.5 s); front.pt
-# does not, quad.pt 72% of the time, so a robot still lying after the suite's 6 s is put back on
-# its feet rather than left for the user to notice.
-AUTO_RESET_S = 6.0
+# A bipedal robot lying fallen hands over to the quad policy to get up (sim/getup.py); one still
+# lying after the recovery suite's 10 s window is put back on its feet rather than left there.
+AUTO_RESET_S = 10.0
 BIPEDAL = ("hind", "front")
 
 
@@ -88,6 +88,8 @@ class LiveSimulation:
         self.model_version = 0          # bumps when the terrain (hence the MjModel) changes
         self._events: list[Event] = []
         self._via_quad = None            # (target mode, sim time to switch) of a hind <-> front switch
+        self._getup = None               # GetUpHandover of the bipedal mode in use, or being got up for
+        self._getting_up_for = None      # the bipedal mode the quad policy is getting the robot up for
         self._build(terrain)
         self.reset("start")
 
@@ -108,13 +110,20 @@ class LiveSimulation:
         self._fallen = None      # unknown until the first step measures it
         self._fell = False
         self._lying_since = None
+        target, self._getting_up_for = self._getting_up_for, None
+        if target is not None:           # back on four feet: the mode's own policy again
+            self._switch(target)
+        self._getup = None
         self._emit("reset", f"reset ({reason})", reason=reason)
         if self._via_quad is not None:   # back in the quadruped stance: the target can rear up now
             self._switch(self._via_quad[0])
 
     @property
     def pending_mode(self) -> str | None:
-        """The bipedal mode a hind <-> front switch is heading for while quad brings the robot down."""
+        """The bipedal mode a hind <-> front switch is heading for while quad brings the robot down,
+        or the one the quad policy is getting the robot up for."""
+        if self._getting_up_for is not None:
+            return self._getting_up_for
         return self._via_quad[0] if self._via_quad is not None else None
 
     def set_mode(self, mode: str) -> None:
@@ -123,6 +132,12 @@ class LiveSimulation:
         if mode not in self.policies:
             raise ValueError(f"mode {mode!r} has no checkpoint")
         self._via_quad = None            # a new request replaces one still on its way
+        if self._getting_up_for is not None:
+            self._getting_up_for = None
+            if mode == "quad":           # already driving: the user keeps it
+                self._emit("mode", "mode quad (getting up cancelled)", previous="quad", mode="quad",
+                           on_the_way_to=None)
+                return
         if mode == self.mode:
             return
         if {self.mode, mode} == set(BIPEDAL) and "quad" in self.policies:
@@ -131,13 +146,14 @@ class LiveSimulation:
             return
         self._switch(mode)
 
-    def _switch(self, mode: str, on_the_way_to: str | None = None) -> None:
+    def _switch(self, mode: str, on_the_way_to: str | None = None, why: str = "on the way to") -> None:
         self._via_quad = None
+        self._getup = None
         previous, self.mode = self.mode, mode
         self.controller.set_policy(self.policies[mode])
         # "upright" means another body axis in the new mode: a transition is not a fall
         self._fallen, self._fell = None, False
-        via = f" (on the way to {on_the_way_to})" if on_the_way_to else ""
+        via = f" ({why} {on_the_way_to})" if on_the_way_to else ""
         self._emit("mode", f"mode {previous} -> {mode}{via}", previous=previous, mode=mode,
                    on_the_way_to=on_the_way_to)
 
@@ -240,12 +256,32 @@ class LiveSimulation:
         # can rear up), for AUTO_RESET_S without a break; this also catches a fall that a mode
         # switch started, which is no "fall" event (set_mode)
         lying = fallen and not _on_four_feet(truth)
+        self._hand_over_to_get_up(truth, lying)
         if not lying:
             self._lying_since = None
         elif self._lying_since is None:
             self._lying_since = self.sim_time
         elif self.sim_time - self._lying_since >= AUTO_RESET_S:
             self.reset(f"lay fallen for {AUTO_RESET_S:g} s")
+
+    def _hand_over_to_get_up(self, truth, lying: bool) -> None:
+        """A bipedal robot lying fallen: the quad policy gets it onto four feet, then the mode's
+        own policy rears up again (sim/getup.py, the rule the recovery suite measures)."""
+        target = self._getting_up_for or self.mode
+        if target not in BIPEDAL or "quad" not in self.policies or self._via_quad is not None:
+            return
+        if self._getup is None:
+            self._getup = GetUpHandover(1, target, CONTROL_DT)
+        helping = self._getting_up_for is not None
+        on_four = helping and bool(truth.upright) and not bool(truth.trunk_contact)
+        take, give = self._getup.update(np.array([lying and not helping]), np.array([on_four]))
+        if take[0]:
+            getup = self._getup
+            self._switch("quad", on_the_way_to=target, why="getting up for")
+            self._getup, self._getting_up_for = getup, target
+        elif give[0]:
+            self._getting_up_for = None
+            self._switch(target)
 
     def _emit(self, kind: str, text: str, **data) -> None:
         self._events.append(Event(kind, text, self.step_count, self.sim_time, data))

@@ -5,7 +5,7 @@ import json
 import time
 from pathlib import Path
 
-SUITES = ("survival", "transitions", "recovery", "comedown", "paper", "push", "estimator", "ablation")
+SUITES = ("survival", "transitions", "recovery", "comedown", "paper", "push", "estimator", "ablation", "robustness")
 ABLATION_VARIANTS = ("tumbler", "vanilla", "no-r3", "no-r5")
 
 
@@ -21,6 +21,9 @@ def add_eval_args(p) -> None:
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--terrain", action="append", help="paper/ablation suite terrains (repeatable)")
+    p.add_argument("--condition", action="append",
+                   help="robustness suite: run only this condition (repeatable; default all: nominal, damping1.0, "
+                        "frictionloss0.3, payload3kg, floor_friction0.25, kd0.5, kd2, latency20ms, motor0.8)")
     p.add_argument("--directions", type=int, default=8, choices=(8, 16))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--roll", type=float, default=None,
@@ -59,6 +62,14 @@ def run_eval(args) -> int:
         raise ValueError(f"--roll must lie in (0, 1], got {roll}")
     if roll is not None and args.suite != "recovery":
         raise ValueError("--roll applies to --suite recovery only")
+    conditions = getattr(args, "condition", None)
+    if conditions and args.suite != "robustness":
+        raise ValueError("--condition applies to --suite robustness only")
+    if conditions:
+        from .robustness import CONDITIONS
+        unknown = [c for c in conditions if c not in CONDITIONS]
+        if unknown:
+            raise ValueError(f"unknown condition {', '.join(unknown)}; choose from {', '.join(CONDITIONS)}")
     if roll is not None and args.update_card:
         raise ValueError("--roll is a diagnostic; the model card keeps the fully fallen figure (drop --update-card)")
     terrains = args.terrain or list(paper.PAPER_TERRAINS)
@@ -75,6 +86,11 @@ def run_eval(args) -> int:
         result = survival.recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed, roll=roll or 1.0)
         if roll is None:
             result["after_kicks"] = paper.kick_recovery(_load(ckpt, args.mode), args.mode, args.agents, args.seed)
+        quad_file = Path(args.checkpoints) / "quad.pt"
+        if roll is None and args.mode != "quad" and quad_file.is_file():
+            # what the app does: the quad policy gets a robot up that cannot get up by itself
+            result["with_quad"] = survival.recovery_with_quad(_load(ckpt, args.mode), _load(str(quad_file), "quad"),
+                                                              args.mode, args.agents, args.seed)
     elif args.suite == "transitions":
         pols = {m: _load(str(Path(args.checkpoints) / f"{m}.pt"), m) for m in ("quad", "hind", "front")
                 if (Path(args.checkpoints) / f"{m}.pt").exists()}
@@ -97,6 +113,10 @@ def run_eval(args) -> int:
                                               seed=args.seed), label="vanilla PPO"))
         result = {"suite": "push", "mode": args.mode, "runs": runs}
         png = plots.plot_push(runs, out / f"push_{args.mode}.png")
+    elif args.suite == "robustness":
+        from .robustness import robustness_suite
+        result = robustness_suite(_load(ckpt, args.mode), args.mode, args.agents, args.seed, conditions)
+        png = plots.plot_robustness(result, out / f"robustness_{args.mode}.png")
     elif args.suite == "estimator":
         result = paper.estimator_suite(_load(ckpt, args.mode), args.mode, min(args.agents, 64), seed=args.seed)
         png = plots.plot_estimator(result, out / f"estimator_{args.mode}.png")

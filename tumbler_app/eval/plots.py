@@ -78,3 +78,18 @@ def plot_ablation(result: dict, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_robustness(result: dict, path: Path) -> Path:
+    names = list(result["conditions"])
+    rates = [result["conditions"][n]["upright_rate"] for n in names]
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    ax.bar(names, rates, color=["tab:green" if r >= result["bar"] else "tab:red" for r in rates])
+    ax.axhline(result["bar"], color="k", ls="--", lw=1, label=f"bar {result['bar']}")
+    ax.set(ylabel="upright rate", ylim=(0, 1.02), title=f"Robustness: {result['mode']}, {result['agents']} agents, 20 s")
+    ax.tick_params(axis="x", rotation=30)
+    ax.legend(loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -11,6 +11,7 @@ on two legs; vx uniform in [-1, 1] on four) held for 10 s after a 3 s stand-up.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from ..sim.env import CONTROL_DT
 from ..sim.modes import VIA_QUAD_S
@@ -134,6 +135,46 @@ def recovery(policy, mode: str = "hind", agents: int = 100, seed: int = 0, limit
     ok = track.stand_step >= 0
     return {"suite": "recovery", "mode": mode, "agents": agents, "roll": roll, "recovered_rate": float(ok.mean()),
             "mean_time_s": float((track.stand_step[ok] * CONTROL_DT).mean()) if ok.any() else None}
+
+
+def recovery_with_quad(policy, quad_policy, mode: str, agents: int = 100, seed: int = 0,
+                       limit_s: float = 10.0) -> dict:
+    """From fallen poses, a bipedal mode with the quad policy's help (sim/getup.py): the rate
+    standing in the mode again within limit_s, and how many agents the quad policy helped."""
+    from ..sim.getup import GetUpHandover
+    env = eval_env(mode, agents, seed=seed, start="fallen")
+    run = Runner(env, policy)
+    own, quad = policy, quad_policy
+    track = PostureTracker(mode, agents)
+    four = PostureTracker("quad", agents)
+    handover = GetUpHandover(agents, mode, CONTROL_DT)
+    helped = np.zeros(agents, bool)
+    q = env.measure()
+    for t in range(int(limit_s / CONTROL_DT)):
+        obs, history = run.obs["policy"].numpy(), run.obs["history"].numpy()
+        actions, estimate = own(obs, history)
+        if handover.helping.any():
+            quad_actions, quad_estimate = quad(obs, history)
+            actions = np.where(handover.helping[:, None], quad_actions, actions)
+            estimate = np.where(handover.helping[:, None], quad_estimate, estimate)
+        run.estimate = np.asarray(estimate)
+        run.obs, _, _, _ = env.step(torch.as_tensor(np.asarray(actions), dtype=torch.float32))
+        q = env.measure()
+        track.update(q, t, count_failures=False)
+        four.update(q, t, count_failures=False)
+        standing = track.standing(q)
+        # upright as a quadruped (a trotting quad policy seldom has all four feet down at once)
+        on_four_feet = four.standing(q) & ~q["trunk_contact"]
+        lying = ~standing & ~on_four_feet
+        take, _ = handover.update(lying & (track.stand_step < 0), on_four_feet)
+        helped |= take
+    env.close()
+    ok = track.stand_step >= 0
+    return {"suite": "recovery", "mode": mode, "agents": agents, "limit_s": limit_s, "with_quad": True,
+            "recovered_rate": float(ok.mean()),
+            "mean_time_s": float((track.stand_step[ok] * CONTROL_DT).mean()) if ok.any() else None,
+            "helped_by_quad": float(helped.mean()),
+            "recovered_when_helped": float(ok[helped].mean()) if helped.any() else None}
 
 
 COME_DOWN_TILTS = (0.4, 0.6, 0.8, 1.0)

@@ -1,0 +1,132 @@
+"""Terrain definitions (the paper's uneven ground, rough, hills, the mixed training tiles), the
+terrain curriculum and the wide domain randomisation."""
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from tumbler_app.robot import GroundHeight, build_model, parse_terrain
+from tumbler_app.robot.terrain import MIXED, ground_grid, hills, paper_uneven
+from tumbler_app.sim.curriculum import TerrainCurriculum
+from tumbler_app.sim.env import EnvConfig, TumblerEnv
+
+
+def test_paper_uneven_is_legged_gym_random_uniform_terrain():
+    a = 0.04
+    h = paper_uneven((121, 121), a, np.random.default_rng(0))
+    coarse = h[::2, ::2]
+    # the 0.2 m samples are drawn from [-A, A] in 5 mm steps ...
+    np.testing.assert_allclose(coarse / 0.005, np.round(coarse / 0.005), atol=1e-9)
+    assert coarse.min() == pytest.approx(-a) and coarse.max() == pytest.approx(a)
+    assert len(np.unique(np.round(coarse, 4))) == 17
+    # ... and the 0.1 m cells between them are linear interpolations
+    np.testing.assert_allclose(h[1::2, ::2], (h[0:-1:2, ::2] + h[2::2, ::2]) / 2, atol=1e-12)
+    np.testing.assert_allclose(h[::2, 1::2], (h[::2, 0:-1:2] + h[::2, 2::2]) / 2, atol=1e-12)
+
+
+def test_paper_uneven_is_half_as_steep_as_rough():
+    rough4 = ground_grid(parse_terrain("rough4"))[0]
+    uneven4 = ground_grid(parse_terrain("uneven4"))[0]
+    step = lambda g: np.abs(np.diff(g, axis=1)).mean()
+    assert step(uneven4) == pytest.approx(step(rough4) / 2, rel=0.1)
+    assert np.abs(np.diff(uneven4, axis=1)).max() <= 0.04 + 1e-9   # half of 2A between 0.2 m samples
+
+
+def test_hills_are_smooth_and_reach_their_amplitude():
+    h = hills((241, 241), 0.1, np.random.default_rng(3))
+    assert np.abs(h).max() == pytest.approx(0.1)
+    # smooth: 10 cm apart the height changes by a few mm at most (rough ground: up to 2A)
+    assert np.abs(np.diff(h, axis=0)).max() < 0.02
+
+
+def test_mixed_slope_tiles_reach_20_degrees_at_the_top_level():
+    model = build_model("mixed")
+    ground = GroundHeight(parse_terrain("mixed"), model)
+    for kind, sign in (("slope_up", -1), ("slope_down", 1)):
+        centre = MIXED.tile_centre(MIXED.levels - 1, MIXED.types.index(kind))
+        x = centre[0] + np.array([1.0, 1.5])           # off the platform, walking out along +x
+        h = ground(x, np.full(2, centre[1]))
+        assert np.degrees(np.arctan(sign * (h[1] - h[0]) / 0.5)) == pytest.approx(20.0, abs=0.1)
+        first = MIXED.tile_centre(0, MIXED.types.index(kind))
+        assert np.ptp(ground(first[0] + np.linspace(-2, 2, 9), np.full(9, first[1]))) < 1e-9   # level 0 is flat
+
+
+def test_curriculum_moves_levels_and_keeps_its_state():
+    rng = np.random.default_rng(0)
+    cur = TerrainCurriculum(14, rng, max_init_level=0)
+    assert (cur.level == 0).all()
+    rows = np.arange(14)
+    cur.update(rows, survived=np.ones(14, bool), fell=np.zeros(14, bool))
+    assert (cur.level == 1).all()
+    cur.update(rows[:7], survived=np.zeros(7, bool), fell=np.ones(7, bool))
+    assert (cur.level[:7] == 0).all() and (cur.level[7:] == 1).all()
+    cur.update(rows[:7], survived=np.zeros(7, bool), fell=np.ones(7, bool))
+    assert (cur.level[:7] == 0).all()                      # never below the lowest level
+    cur.level[:] = MIXED.levels - 1
+    cur.update(rows, survived=np.ones(14, bool), fell=np.zeros(14, bool))
+    assert (cur.level < MIXED.levels).all() and len(np.unique(cur.level)) > 1   # past the top: a random level
+    # starts land on the env's own tile
+    xy = cur.start_xy(rows)
+    np.testing.assert_allclose(xy, MIXED.tile_centre(cur.level, cur.kind), atol=0.5 + 1e-9)
+    other = TerrainCurriculum(14, np.random.default_rng(5), max_init_level=3)
+    other.load(cur.state())
+    np.testing.assert_array_equal(other.level, cur.level)
+    with pytest.raises(ValueError, match="envs"):
+        TerrainCurriculum(3, rng, 0).load(cur.state())
+
+
+def test_env_on_mixed_ground_promotes_survivors_and_softens_soft_tiles():
+    env = TumblerEnv(EnvConfig(mode="quad", num_envs=12, terrain="mixed", threads=1, seed=0, episode_s=0.2,
+                               curriculum_init_level=0, randomization="wide"))
+    soft = np.flatnonzero(env.curriculum.soft)
+    before = env.curriculum.level.copy()
+    for _ in range(10):        # a 0.2 s episode times out on step 10: every survivor moves up one level
+        env.step(torch.zeros(12, 12))
+    survived = env.curriculum.level > before
+    assert survived.sum() >= 8 and (env.curriculum.level - before <= 1).all()
+    floor = [g for g in range(env.model.ngeom) if env.model.geom(g).name.startswith("floor")]
+    assert (env.physics.models[soft[0]].geom_solref[floor, 0] > 0.02).all()
+    hard = np.flatnonzero(~env.curriculum.soft)[0]
+    assert (env.physics.models[hard].geom_solref[floor, 0] == pytest.approx(0.02))
+    assert env.get_observations()["critic"][:, -2].max() > 0     # the critic sees the level
+
+
+def test_wide_randomisation_writes_joint_parameters_into_each_model():
+    env = TumblerEnv(EnvConfig(mode="hind", num_envs=64, threads=1, seed=1, randomization="wide"))
+    dofs = env.dr.dofs
+    damping = np.array([m.dof_damping[dofs[0]] for m in env.physics.models])
+    friction = np.array([m.dof_frictionloss[dofs[0]] for m in env.physics.models])
+    armature = np.array([m.dof_armature[dofs[0]] / env.model.dof_armature[dofs[0]] for m in env.physics.models])
+    assert 0 <= damping.min() and damping.max() <= 1.0 and np.ptp(damping) > 0.5
+    assert 0 <= friction.min() and friction.max() <= 0.3 and np.ptp(friction) > 0.15
+    assert 1.0 <= armature.min() and armature.max() <= 1.5
+    kd = -np.array([m.actuator_biasprm[env.index.actuator_ids[0], 2] for m in env.physics.models])
+    kd0 = -env.model.actuator_biasprm[env.index.actuator_ids[0], 2]
+    ratio = kd / kd0
+    assert ratio.min() < 0.8 and ratio.max() > 1.5            # Kd x0.5-2 (times motor strength 0.8-1.2)
+    assert env.dr.latency.max() == 4                          # up to 20 ms
+    # a payload at a point of the trunk moves the CoM towards it, more for a heavier one
+    shift = np.linalg.norm(env.dr.trunk_com_offset, axis=1)
+    heavy = env.dr.trunk_mass_offset > 2.0
+    assert shift[heavy].mean() > shift[np.abs(env.dr.trunk_mass_offset) < 0.5].mean()
+    # the narrow ranges leave the joints as the model has them
+    narrow = TumblerEnv(EnvConfig(mode="hind", num_envs=4, threads=1, seed=1))
+    assert all(m.dof_damping[dofs[0]] == env.model.dof_damping[dofs[0]] for m in narrow.physics.models)
+
+
+def test_joint_damping_slows_a_swinging_leg():
+    """The randomised damping is real physics: the same kick to a hanging calf swings less."""
+    speeds = []
+    for damping in (0.0, 1.0):
+        m = build_model("plane")
+        m.opt.gravity[:] = 0
+        m.dof_damping[6:] += damping
+        m.actuator_gainprm[:, 0] = 0
+        m.actuator_biasprm[:, :3] = 0
+        d = mujoco.MjData(m)
+        d.qpos[2] = 1.0
+        d.qvel[8] = 5.0
+        for _ in range(40):
+            mujoco.mj_step(m, d)
+        speeds.append(abs(d.qvel[8]))
+    assert speeds[1] < 0.7 * speeds[0]
