@@ -16,18 +16,21 @@ def sim():
     return LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
 
 
-def test_commands_are_clamped_to_the_trained_ranges():
-    assert clamp_command([5.0, -3.0, np.nan]).tolist() == [1.0, -1.0, 0.0]
-    assert clamp_command([0.3, 0.0, -0.5]).tolist() == [0.3, 0.0, -0.5]
+def test_commands_are_clamped_to_the_active_modes_trained_ranges():
+    # the bipedal policies trained on vx +-0.8, vy +-0.5, yaw +-0.8; the quad policy on +-1 (sim/modes.py)
+    assert clamp_command([5.0, -3.0, np.nan], "hind").tolist() == [0.8, -0.5, 0.0]
+    assert clamp_command([5.0, -3.0, 9.0], "front").tolist() == [0.8, -0.5, 0.8]
+    assert clamp_command([5.0, -3.0, np.nan], "quad").tolist() == [1.0, -1.0, 0.0]
+    assert clamp_command([0.3, 0.0, -0.5], "hind").tolist() == [0.3, 0.0, -0.5]
 
 
 def test_a_step_is_four_physics_steps_and_reaches_the_controller(sim):
     t0 = sim.data.time
     report = sim.step([0.4, -0.2, 9.0])
     assert sim.data.time == pytest.approx(t0 + 4 * 0.005)
-    assert report.command.tolist() == [0.4, -0.2, 1.0]
+    assert report.command.tolist() == [0.4, -0.2, 0.8]      # hind's yaw-rate range ends at 0.8
     # the command the policy saw, decoded from its observation
-    np.testing.assert_allclose(report.controller_command, [0.4, -0.2, 1.0], atol=1e-6)
+    np.testing.assert_allclose(report.controller_command, [0.4, -0.2, 0.8], atol=1e-6)
     assert report.events and report.events[0].kind == "reset"
 
 

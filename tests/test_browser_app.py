@@ -57,16 +57,35 @@ def test_slider_key_and_push_reach_the_simulation(running_app, chromium, tmp_pat
     drag_slider(page, "Forward vx (m/s)", 0.2)
     vx = wait_until(lambda: app.last_report and app.last_report.controller_command[0] > 0.1 and
                     app.last_report.controller_command[0], PAGE_TIMEOUT_S, "the slider's command in the controller")
-    assert vx <= 1.0
+    assert vx <= 0.8 + 1e-6
     # the other tab shows the same value
     wait_until(lambda: abs(float(number_box(other, "Forward vx (m/s)").input_value() or 0) - app.panel.vx.value) < 1e-6
                and app.panel.vx.value > 0.1, 30, "the second tab to show the new slider value")
+    # dragged to the end, the slider stops at the hind policy's trained 0.8 m/s; on quad it reaches 1
+    drag_slider(page, "Forward vx (m/s)", 1.5)
+    wait_until(lambda: app.panel.vx.value > 0.75, 30, "the slider at its end")
+    assert app.panel.vx.value <= 0.8 + 1e-9
+    wait_until(lambda: app.last_report.controller_command[0] > 0.75, 30, "the end value in the controller")
+    assert app.last_report.controller_command[0] <= 0.8 + 1e-6
+    page.get_by_role("button", name="Quad (4 legs)").click()
+    wait_until(lambda: app.panel.vx.max == 1.0, 30, "the quad range")
+    drag_slider(page, "Forward vx (m/s)", 1.0)
+    wait_until(lambda: app.last_report.mode == "quad" and app.last_report.controller_command[0] > 0.95, 30,
+               "the quad range in the controller")
+    page.get_by_role("button", name="Hind legs").click()
+    wait_until(lambda: app.panel.vx.max == 0.8 and app.panel.vx.value <= 0.8, 30, "back to the hind range")
+    number_box(page, "Forward vx (m/s)").fill("5")
+    number_box(page, "Forward vx (m/s)").press("Enter")
+    page.get_by_text("outside the hind policy's trained range").first.wait_for(timeout=30_000)
+    assert app.panel.vx.value <= 0.8
+    page.get_by_role("button", name="Stop (zero command)").click()
+    wait_until(lambda: app.panel.vx.value == 0.0, 30, "stop")
 
     # 2. the keyboard: W adds 0.1 m/s forward
     page.mouse.click(640, 600)              # focus the 3D view, not a slider
     before = app.panel.vx.value
     page.keyboard.press("w")
-    wait_until(lambda: abs(app.panel.vx.value - min(1.0, before + 0.1)) < 1e-6, 30, "the W key")
+    wait_until(lambda: abs(app.panel.vx.value - min(0.8, before + 0.1)) < 1e-6, 30, "the W key")
 
     # 3. a push: the body's velocity (read from MjData before and after) jumps by the kick
     page.get_by_role("button", name="↑", exact=True).click()

@@ -14,7 +14,7 @@ import viser
 from ..robot import TERRAINS
 from .notices import Notifier, guarded
 from .policies import MODE_LABELS, MODES, ModeCheckpoint, card_markdown
-from .simulation import PUSH_MAX, clamp_command
+from .simulation import PUSH_MAX, command_range
 
 KEY_STEP = 0.1   # command change per key press
 # Push buttons laid out as a compass around the robot's heading (x forward, y left).
@@ -45,7 +45,8 @@ class ControlPanel:
         self.checkpoints = checkpoints
         gui = server.gui
         self.paused = False
-        self._add_drive(gui)
+        self.range_mode = mode
+        self._add_drive(gui, mode)
         self._add_push(gui)
         self._add_mode(gui, mode)
         self._add_simulation(gui, terrain)
@@ -55,19 +56,39 @@ class ControlPanel:
 
     # --- what the loop reads --------------------------------------------------------------
     def command(self) -> np.ndarray:
-        """(vx, vy, yaw rate), clamped to the trained ranges whatever a client sent."""
-        return clamp_command([self.vx.value, self.vy.value, self.yaw.value])
+        """(vx, vy, yaw rate) within the active mode's trained ranges whatever a client sent: a
+        typed value outside them is clamped, the slider set to it, and a notice says so."""
+        out = []
+        for slider, (lo, hi) in zip(self.drive_sliders, command_range(self.range_mode)):
+            value = float(np.nan_to_num(slider.value, nan=0.0))
+            clamped = float(np.clip(value, lo, hi))
+            if clamped != slider.value:
+                slider.value = clamped
+                self.notifier.show("Command clamped", f"{slider.label}: {value:g} is outside the {self.range_mode} "
+                                   f"policy's trained range [{lo:g}, {hi:g}]; set to {clamped:g}", color="yellow")
+            out.append(clamped)
+        return np.array(out)
+
+    def set_ranges(self, mode: str) -> None:
+        """Sliders span the trained range of the policy now driving (it changes with the mode)."""
+        self.range_mode = mode
+        for slider, (lo, hi) in zip(self.drive_sliders, command_range(mode)):
+            value = float(np.clip(np.nan_to_num(slider.value, nan=0.0), lo, hi))
+            slider.min, slider.max = float(lo), float(hi)
+            slider.value = value
 
     # --- sections -------------------------------------------------------------------------
     def _guard(self, what: str):
         return guarded(self.notifier, what)
 
-    def _add_drive(self, gui) -> None:
+    def _add_drive(self, gui, mode: str) -> None:
         with gui.add_folder("Drive"):
-            slider = dict(min=-1.0, max=1.0, step=0.05, initial_value=0.0)
-            self.vx = gui.add_slider("Forward vx (m/s)", **slider)
-            self.vy = gui.add_slider("Sideways vy (m/s)", **slider)
-            self.yaw = gui.add_slider("Turn yaw (rad/s)", **slider)
+            (vx, vy, yaw) = command_range(mode)
+            slider = dict(step=0.05, initial_value=0.0)
+            self.vx = gui.add_slider("Forward vx (m/s)", min=vx[0], max=vx[1], **slider)
+            self.vy = gui.add_slider("Sideways vy (m/s)", min=vy[0], max=vy[1], **slider)
+            self.yaw = gui.add_slider("Turn yaw (rad/s)", min=yaw[0], max=yaw[1], **slider)
+            self.drive_sliders = (self.vx, self.vy, self.yaw)
             stop = gui.add_button("Stop (zero command)", icon=viser.Icon.PLAYER_STOP)
             stop.on_click(self._guard("stop")(lambda _: self.stop()))
             gui.add_markdown("Keys: **W/S** forward/back, **A/D** turn, **Q/E** sideways, **Space** stop, "
@@ -105,6 +126,7 @@ class ControlPanel:
         self.show_mode(mode)
 
     def show_mode(self, mode: str) -> None:
+        self.set_ranges(mode)
         for m, button in self.mode_buttons.items():
             active = m == mode
             button.color = "teal" if active else "gray"

@@ -15,14 +15,11 @@ from .. import balance, control
 from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
 from ..sim.env import CONTROL_DT, MAX_QVEL
 from ..sim.getup import GetUpHandover
-from ..sim.modes import VIA_QUAD_S, get_mode, heading_yaw
+from ..sim.modes import COMMAND_RANGES, VIA_QUAD_S, get_mode, heading_yaw
 from ..sim.spawn import place_on_ground
 from ..sim.observations import COMMAND_SCALE, OBS_DIM
 from .scene import BalanceMarkers
 
-# Trained command ranges (sim/env.py EnvConfig.command_range): vx, vy m/s, yaw rate rad/s.
-COMMAND_LOW = np.array([-1.0, -1.0, -1.0])
-COMMAND_HIGH = np.array([1.0, 1.0, 1.0])
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
 QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
 # A bipedal robot lying fallen hands over to the quad policy to get up (sim/getup.py); one still
@@ -36,10 +33,16 @@ def _on_four_feet(truth) -> bool:
     return bool(np.all(truth.feet_contact) and not truth.trunk_contact)
 
 
-def clamp_command(command) -> np.ndarray:
-    """Commands from the UI, clamped to the trained ranges; NaN becomes 0."""
+def command_range(mode: str) -> np.ndarray:
+    """(3, 2) low / high of vx, vy (m/s) and yaw rate (rad/s) the mode's policy was trained on."""
+    return np.array(COMMAND_RANGES[mode], dtype=float)
+
+
+def clamp_command(command, mode: str) -> np.ndarray:
+    """Commands from the UI, clamped to the active policy's trained ranges; NaN becomes 0."""
     c = np.nan_to_num(np.asarray(command, dtype=float).reshape(3), nan=0.0)
-    return np.clip(c, COMMAND_LOW, COMMAND_HIGH)
+    r = command_range(mode)
+    return np.clip(c, r[:, 0], r[:, 1])
 
 
 @dataclass
@@ -184,7 +187,7 @@ class LiveSimulation:
 
     # --- one control step -----------------------------------------------------------------
     def step(self, command) -> StepReport:
-        command = clamp_command(command)
+        command = clamp_command(command, self.mode)
         m, d = self.model, self.data
         # Truth is measured on the state the controller observes, so estimate and truth line up.
         truth = control.measure_truth(m, d, self.mode)

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..robot import names
-from ..sim.env import COMMAND_RANGES, CONTROL_DT
+from ..sim.env import CONTROL_DT
+from ..sim.modes import COMMAND_RANGES
 from .rollout import PostureTracker, Runner, eval_env, random_kick
 
 

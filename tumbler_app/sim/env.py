@@ -22,7 +22,7 @@ from .. import balance
 from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from . import observations as ob
-from .modes import MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
+from .modes import COMMAND_RANGES, MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
 from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .spawn import place_on_ground, quat_yaw_pitch_roll
@@ -42,13 +42,6 @@ CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
 # easy part (learned within ~100 iterations); balancing is where the samples go: a policy trained
 # with 60% quadruped starts fell onto its front feet after a median 2.0 s standing.
 RESET_SHARES = {"quad": (0.8, 0.1, 0.1), "hind": (0.4, 0.5, 0.1), "front": (0.4, 0.5, 0.1)}
-# Command ranges (vx, vy m/s; yaw rate rad/s).  The authors use [-1, 1] for all three; on two
-# legs we train the range the evaluation asks for plus a margin (the paper's 0.8 m/s forward).
-COMMAND_RANGES = {
-    "quad": ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)),
-    "hind": ((-0.8, 0.8), (-0.5, 0.5), (-0.8, 0.8)),
-    "front": ((-0.8, 0.8), (-0.5, 0.5), (-0.8, 0.8)),
-}
 
 
 @dataclass

@@ -60,6 +60,13 @@ MODES = {m.name: m for m in (QUAD, HIND, FRONT)}
 # the shipped files, 100 agents, seed 0: hind -> front 0.19 direct, 0.91 / 0.99 / 0.99 via quad
 # for 0.5 / 1.0 / 1.5 s; front -> hind 0.00 direct, 0.91 / 0.93 / 0.91.
 VIA_QUAD_S = 1.0
+# Command ranges (vx, vy m/s; yaw rate rad/s).  The authors use [-1, 1] for all three; on two
+# legs we train the range the evaluation asks for plus a margin (the paper's 0.8 m/s forward).
+COMMAND_RANGES = {
+    "quad": ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)),
+    "hind": ((-0.8, 0.8), (-0.5, 0.5), (-0.8, 0.8)),
+    "front": ((-0.8, 0.8), (-0.5, 0.5), (-0.8, 0.8)),
+}
 
 
 def get_mode(name: str) -> Mode:
