@@ -100,7 +100,7 @@ def test_a_flight_phase_is_standing_but_a_launch_is_not():
     Up to 0.3 s in the air (a hop) still counts as standing, longer does not."""
     import numpy as np
 
-    from tumbler_app.eval.rollout import FLIGHT_STEPS, PostureTracker
+    from tumbler_app.sim.rollout import FLIGHT_STEPS, PostureTracker
 
     rot = np.array([[[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]])   # nose down: body -x is up
     def state(front_feet_down: bool) -> dict:
@@ -124,7 +124,7 @@ def test_eval_envs_never_reset_an_agent_on_the_ground():
     thighs (it did: the recovery and after-kick figures re-dropped such agents into fresh starts)."""
     import numpy as np
     import torch
-    from tumbler_app.eval.rollout import eval_env
+    from tumbler_app.sim.rollout import eval_env
     env = eval_env("hind", 8, start="fallen", threads=1)
     touched = np.zeros(8, bool)
     for _ in range(100):
@@ -142,7 +142,7 @@ SHIPPED_HIND = Path(__file__).resolve().parents[1] / "checkpoints" / "hind.pt"
 def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
     """--roll F starts the robot rolled only a fraction F of the way onto a side or the back: the
     body's up axis stays near vertical at 0.2 and points sideways or down at 1."""
-    from tumbler_app.eval.rollout import eval_env
+    from tumbler_app.sim.rollout import eval_env
     up = {}
     for roll in (0.2, 1.0):
         env = eval_env("hind", 30, start="fallen", fallen_tilt=(roll, roll))

@@ -1,4 +1,4 @@
-"""`tumbler serve | train | eval | bench | export | ablations | ship`.  Each subcommand lives in its own module;
+"""`tumbler serve | train | eval | bench | export | ablations | report | ship`.  Each subcommand lives in its own module;
 this file only parses and dispatches, importing the heavy parts lazily."""
 from __future__ import annotations
 
@@ -13,10 +13,12 @@ COMMANDS = (
     ("serve", "tumbler_app.app.serve", "add_serve_args", "run_serve", "browser teleop of the simulated Go1"),
     ("train", "tumbler_app.learn.train", "add_train_args", "run_train", "train a TumblerNet policy"),
     ("eval", "tumbler_app.eval.cli", "add_eval_args", "run_eval", "evaluate checkpoints (paper experiments)"),
-    ("bench", "tumbler_app.sim.bench", "add_bench_args", "run_bench", "simulation speed: env vs raw mj_step"),
+    ("bench", "tumbler_app.learn.bench", "add_bench_args", "run_bench", "simulation speed: env vs raw mj_step"),
     ("export", "tumbler_app.learn.export", "add_export_args", "run_export", "export a checkpoint to TorchScript/ONNX"),
     ("ablations", "tumbler_app.learn.ablations", "add_ablations_args", "run_ablations",
      "train and ship the ablation checkpoints (equal budget per variant and seed)"),
+    ("report", "tumbler_app.eval.report", "add_report_args", "run_report",
+     "docs/results.md and the README's results table, from the model cards and static/results"),
     ("ship", "tumbler_app.learn.ship", "add_ship_args", "run_ship", "copy a training checkpoint to checkpoints/ with a model card"),
 )
 

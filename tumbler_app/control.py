@@ -25,7 +25,7 @@ import numpy as np
 from . import balance
 from .robot import RobotIndex, names
 from .sim import observations as ob
-from .sim.modes import get_mode, up_alignment
+from .sim.modes import STAND_COS, get_mode, up_alignment
 
 
 @dataclass
@@ -147,7 +147,7 @@ class Truth:
 
     @property
     def upright(self) -> bool:
-        return self.up_cos > 0.8 and not self.trunk_contact and not self.limb_contact
+        return self.up_cos > STAND_COS and not self.trunk_contact and not self.limb_contact
 
     @property
     def fallen(self) -> bool:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .balance import GRAVITY
+from .sim.modes import STAND_COS
 
 # Tracking widths: the authors' 0.25 on four legs; 0.1 on two, where a sharper peak made our
 # standing policy start stepping (facts.md section 5, measured on this machine).
@@ -126,7 +127,7 @@ def single_support(s):
     foot on the ground while a speed is commanded and the robot is upright."""
     stance = ~s.lifted
     on_ground = (s.feet_contact & stance).sum(axis=1)
-    return ((on_ground == 1) & _moving(s) & (s.up_cos > 0.8)).astype(float)
+    return ((on_ground == 1) & _moving(s) & (s.up_cos > STAND_COS)).astype(float)
 
 
 # r5: stability (CoM-CoP) ---------------------------------------------------------------------

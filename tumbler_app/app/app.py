@@ -14,7 +14,7 @@ import time
 import numpy as np
 import viser
 
-from ..sim.env import CONTROL_DT
+from ..sim.timing import CONTROL_DT
 from .inbox import Inbox
 from .notices import Notifier
 from .pacing import RateMeter, RealTimeClock

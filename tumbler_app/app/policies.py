@@ -8,8 +8,9 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from ..sim.modes import MODE_NAMES
 
-MODES = ("quad", "hind", "front")
+MODES = MODE_NAMES
 MODE_LABELS = {"quad": "Quad (4 legs)", "hind": "Hind legs", "front": "Front legs"}
 # card sections worth showing in the UI (the rest, e.g. env_cfg or versions, stays in the file)
 CARD_SECTIONS = ("eval", "final")

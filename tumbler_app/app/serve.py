@@ -16,9 +16,9 @@ import threading
 from pathlib import Path
 
 from ..robot.terrain import TERRAINS
+from ..sim.modes import MODE_NAMES as MODES
 from .preflight import PreflightError, check_port_free, check_writable_file
 
-MODES = ("quad", "hind", "front")   # the order the UI lists them (policies.MODES)
 EXIT_USAGE = 2
 log = logging.getLogger("tumbler.serve")
 

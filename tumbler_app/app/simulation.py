@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import balance, control
 from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
-from ..sim.env import CONTROL_DT, MAX_QVEL
+from ..sim.timing import CONTROL_DT, MAX_QVEL
 from ..sim.getup import GetUpHandover
 from ..sim.modes import COMMAND_RANGES, VIA_QUAD_S, get_mode, heading_yaw
 from ..sim.spawn import place_on_ground

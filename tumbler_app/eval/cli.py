@@ -5,13 +5,15 @@ import json
 import time
 from pathlib import Path
 
+from ..sim.modes import MODE_NAMES
+
 SUITES = ("survival", "transitions", "recovery", "comedown", "paper", "push", "estimator", "ablation", "robustness")
 ABLATION_VARIANTS = ("tumbler", "vanilla", "no-r3", "no-r5")
 
 
 def add_eval_args(p) -> None:
     p.add_argument("--suite", required=True, choices=SUITES)
-    p.add_argument("--mode", default="hind", choices=("hind", "front", "quad"))
+    p.add_argument("--mode", default="hind", choices=MODE_NAMES)
     p.add_argument("--checkpoint", help="policy file (default: checkpoints/<mode>.pt)")
     p.add_argument("--checkpoints", default="checkpoints", help="folder with quad/hind/front.pt (transitions)")
     p.add_argument("--vanilla", help="vanilla-ablation checkpoint to compare against (push suite)")
@@ -92,7 +94,7 @@ def run_eval(args) -> int:
             result["with_quad"] = survival.recovery_with_quad(_load(ckpt, args.mode), _load(str(quad_file), "quad"),
                                                               args.mode, args.agents, args.seed)
     elif args.suite == "transitions":
-        pols = {m: _load(str(Path(args.checkpoints) / f"{m}.pt"), m) for m in ("quad", "hind", "front")
+        pols = {m: _load(str(Path(args.checkpoints) / f"{m}.pt"), m) for m in MODE_NAMES
                 if (Path(args.checkpoints) / f"{m}.pt").exists()}
         result = survival.transitions(pols, args.agents, args.seed)
         result["missing"] = sorted({"quad", "hind", "front"} - set(pols))

@@ -5,7 +5,7 @@ import numpy as np
 
 from ..sim.env import CONTROL_DT
 from ..sim.modes import get_mode, heading_yaw
-from .rollout import PostureTracker, Runner, eval_env, random_kick
+from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
 PAPER_TERRAINS = ("plane", "slope20", "uneven4", "uneven8")
 CHECKPOINT_STEPS = (200, 400, 600, 800, 1000)

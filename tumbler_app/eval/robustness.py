@@ -14,7 +14,7 @@ import numpy as np
 from ..robot import names
 from ..sim.env import CONTROL_DT
 from ..sim.modes import COMMAND_RANGES
-from .rollout import PostureTracker, Runner, eval_env, random_kick
+from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
 
 def _dofs(env):

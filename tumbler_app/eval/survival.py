@@ -15,7 +15,7 @@ import torch
 
 from ..sim.env import CONTROL_DT
 from ..sim.modes import VIA_QUAD_S
-from .rollout import PostureTracker, Runner, eval_env, random_kick
+from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
 BARS = {"hind": 0.95, "front": 0.90, "quad": 0.99}
 

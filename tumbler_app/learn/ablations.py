@@ -18,13 +18,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ..sim.modes import MODE_NAMES
 from .ship import ship
 
 VARIANTS = {"tumbler": "none", "vanilla": "vanilla", "no-r3": "no-r3", "no-r5": "no-r5"}
 
 
 def add_ablations_args(p) -> None:
-    p.add_argument("--mode", default="quad", choices=("hind", "front", "quad"))
+    p.add_argument("--mode", default="quad", choices=MODE_NAMES)
     p.add_argument("--iterations", type=int, default=350, help="budget of every run (default 350, the budget at which quad.pt walks)")
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--terrain", default="plane", help="training terrain of every run (default plane, as in the paper)")

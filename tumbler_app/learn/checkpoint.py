@@ -21,11 +21,12 @@ import numpy as np
 import torch
 
 from tumbler_app.learn.networks import ESTIMATOR_HIDDEN, NUM_ACTIONS, TumblerNet
+from tumbler_app.sim.modes import MODE_NAMES
 from tumbler_app.sim.observations import ESTIMATE_DIM, HISTORY_DIM, OBS_DIM
 
 FORMAT = "tumbler-policy"
 VERSION = 1
-MODES = ("hind", "front", "quad")
+MODES = MODE_NAMES
 # Up to this many rows the policy runs on one thread: a thread pool's barrier costs more than the
 # few microseconds of math, and on a busy machine a descheduled worker stalls a 50 Hz loop for ms.
 SINGLE_THREAD_ROWS = 16

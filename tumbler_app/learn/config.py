@@ -8,8 +8,9 @@ Classes are named as "module:Class" strings so the dict stays JSON-serialisable 
 from __future__ import annotations
 
 from tumbler_app.learn.networks import ACTOR_HIDDEN, CRITIC_HIDDEN, ESTIMATOR_HIDDEN
+from tumbler_app.sim.modes import MODE_NAMES
 
-MODES = ("hind", "front", "quad")
+MODES = MODE_NAMES
 ABLATIONS = ("none", "vanilla", "no-r3", "no-r5")
 LEARNER_ABLATIONS = ("vanilla",)     # handled by the learner; the others are reward sets in the env
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..eval.rollout import PostureTracker, Runner, eval_env, random_kick
+from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 from ..sim.env import CONTROL_DT
 from ..sim.start_bank import save_start_bank
 from .checkpoint import load_policy

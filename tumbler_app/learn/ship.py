@@ -42,7 +42,8 @@ def ship(run_checkpoint: Path, dest: Path, command: str) -> Path:
     recent = history[-10:]
     card = {
         "checkpoint": str(dest), "mode": policy.mode, "ablation": policy.ablation, "command": command,
-        "source": str(run_checkpoint), "iterations": last.get("iteration"), "samples": last.get("samples"),
+        "source": str(run_checkpoint), "recipe": run.get("recipe"), "commit": run.get("commit"),
+        "iterations": last.get("iteration"), "samples": last.get("samples"),
         "wall_s": last.get("wall_s"), "machine": machine(),
         "training": {k: run.get(k) for k in ("beta", "seed", "num_envs", "terrain", "init", "env_cfg", "versions")},
         "final_training_stats (mean of last 10 iterations)": {

@@ -27,11 +27,9 @@ from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .spawn import place_on_ground, quat_yaw_pitch_roll
 from .start_bank import draw_bank_states, load_start_bank
+from .timing import CONTROL_DT, MAX_QVEL, SUBSTEPS
 
-CONTROL_DT = 0.02
-SUBSTEPS = 4
 CONTACT_N = 1.0           # a foot is in contact above 1 N
-MAX_QVEL = 100.0          # beyond this (rad/s or m/s) the physics has gone unstable
 # privileged: body vel (3), CoM-CoP base (3), feet heights (4), contacts (4), push xy (2), theta,
 # handle (2), DR parameters, terrain level and ground softness (2)
 PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM + 2
@@ -211,7 +209,7 @@ class TumblerEnv:
             self.episode_sums[k] = self.episode_sums.get(k, 0.0) + v
         dones = terminated | timed_out
         done_rows = np.flatnonzero(dones)
-        log = {"/upright": float((q["up_cos"] > 0.8).mean()), "/unstable_resets": float(self.unstable_resets)}
+        log = {"/upright": float((q["up_cos"] > STAND_COS).mean()), "/unstable_resets": float(self.unstable_resets)}
         log.update({f"/reward/{k}": v for k, v in parts.items()})
         if self.curriculum is not None:
             log["/terrain_level"] = self.curriculum.mean_level()

@@ -55,6 +55,7 @@ FRONT = Mode("front", (False, False, True, True), (-1.0, 0.0, 0.0), (0.0, 0.0, 1
              (0.1, -0.6, -1.94, -0.1, -0.6, -1.94, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5))
 
 MODES = {m.name: m for m in (QUAD, HIND, FRONT)}
+MODE_NAMES = tuple(MODES)      # the one list of mode names, in the order the UI shows them
 # Hind <-> front goes through the quad policy for this long: neither bipedal policy learned to
 # take over from the other.  `tumbler eval --suite transitions` measures it ("via_quad"); with
 # the shipped files, 100 agents, seed 0: hind -> front 0.19 direct, 0.91 / 0.99 / 0.99 via quad

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ..sim.env import CONTROL_DT, EnvConfig, TumblerEnv
-from ..sim.modes import STAND_COS, get_mode, up_alignment
+from .env import CONTROL_DT, EnvConfig, TumblerEnv
+from .modes import STAND_COS, get_mode, up_alignment
 
 
 def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, randomize: bool = True,

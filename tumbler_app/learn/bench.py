@@ -14,7 +14,8 @@ import time
 import numpy as np
 import torch
 
-from .env import EnvConfig, TumblerEnv
+from tumbler_app.sim.env import EnvConfig, TumblerEnv
+from tumbler_app.sim.modes import MODE_NAMES
 
 
 def _time_raw(env: TumblerEnv, steps: int) -> float:
@@ -52,7 +53,7 @@ def bench(num_envs: int, mode: str = "hind", threads: int = 2, seconds: float = 
 
 
 def _check_args(args) -> str | None:
-    if args.mode not in ("hind", "front", "quad"):
+    if args.mode not in MODE_NAMES:
         return f"unknown mode {args.mode!r}; choose from hind, front, quad"
     if min(args.num_envs) <= 0 or args.threads <= 0 or args.iterations <= 0:
         return "--num-envs, --threads and --iterations must be positive"
@@ -67,7 +68,7 @@ def run_bench(args) -> int:
         print(f"tumbler bench: error: {problem}", file=sys.stderr)
         return 2
     if args.profile:
-        from ..learn.profile import format_profile, profile_training
+        from tumbler_app.learn.profile import format_profile, profile_training
         results = [profile_training(args.mode, n, args.iterations, args.threads, args.precision)
                    for n in args.num_envs]
         print(json.dumps({"profiles": results}) if args.json else "\n".join(map(format_profile, results)), flush=True)
