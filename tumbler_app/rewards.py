@@ -2,8 +2,8 @@
 scale table per mode.  The total is sum(scale * term) * dt, clipped at 0 (the authors' code).
 
 Every term reads a `RewardInputs` batch and returns a (B,) array; sign and weight live in the
-tables, so a term reads like its equation.  Departures from the authors' scales (facts.md §2) are
-commented where they are made.
+tables, so a term reads like its equation.  Departures from the scales of the TumblerNet authors'
+code are commented where they are made; their history is in docs/decisions.md.
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import numpy as np
 from .balance import GRAVITY
 from .sim.modes import STAND_COS
 
-# Tracking widths: the authors' 0.25 on four legs; 0.1 on two, where a sharper peak made our
-# standing policy start stepping (facts.md section 5, measured on this machine).
+# Tracking widths: the authors' 0.25 on four legs; sharper on two, so that stepping pays
+# (docs/decisions.md, "Making bipedal stepping pay").
 TRACKING_SIGMA = {"quad": 0.25, "hind": 0.1, "front": 0.1}
 AIR_TIME_TARGET = {"quad": 0.25, "hind": 0.3, "front": 0.3}
 
@@ -52,9 +52,8 @@ def _moving(s: RewardInputs) -> np.ndarray:
 
 
 # r1: command tracking -------------------------------------------------------------------
-# Tracking pays only as far as the robot stands in its mode (gated by the orientation term):
-# otherwise walking on four legs collects the tracking reward in a bipedal mode and the policy
-# never rears up (we measured this: 1.7% upright after 130 iterations without the gate).
+# Gated by the orientation term, or walking on four legs collects the tracking reward in a
+# bipedal mode and the policy never rears up (docs/decisions.md, "Tracking gated on standing").
 def tracking_lin_vel(s):
     err = ((s.command[:, :2] - s.vel_heading[:, :2]) ** 2).sum(axis=1)
     return np.exp(-err / TRACKING_SIGMA[s.mode]) * orientation(s)
@@ -117,14 +116,15 @@ def base_height(s):
 
 
 def standing_tall(s):
-    """exp(-((h - h*) / 0.1)^2): a positive pull to the target height.  The authors' squared
-    penalty is ~0.04 for a Go1 kneeling on its shins at 0.41 m, too little to make it stand."""
+    """exp(-((h - h*) / 0.1)^2): a positive pull to the target height, where the authors' squared
+    penalty is too small to make a kneeling Go1 stand (docs/decisions.md, "Standing tall")."""
     return np.exp(-(((s.base_height - s.target_height) / 0.1) ** 2))
 
 
 def single_support(s):
-    """Bipedal stepping bonus (facts.md §5: walking on two legs has to pay): exactly one stance
-    foot on the ground while a speed is commanded and the robot is upright."""
+    """Bipedal stepping bonus, since walking on two legs has to pay (docs/decisions.md, "Making
+    bipedal stepping pay"): exactly one stance foot on the ground while a speed is commanded and
+    the robot is upright."""
     stance = ~s.lifted
     on_ground = (s.feet_contact & stance).sum(axis=1)
     return ((on_ground == 1) & _moving(s) & (s.up_cos > STAND_COS)).astype(float)
@@ -147,14 +147,9 @@ def cart_table_handle(s):
 
 
 # Shaping (not clipped, not scaled by dt) ------------------------------------------------------
-# Getting up from a side or the back earns nothing in the terms above: the orientation term of a
-# bipedal mode reads the long body axis, which stays horizontal while the trunk rolls back onto
-# its belly, and every step of the roll is clipped to 0 by its joint and velocity penalties.
-# Measured: the hind policy before its get-up segments stood up from 0% of full fallen poses, and
-# 150 iterations with 40% fallen starts (runs/hind-getup1) left that at 0%.  A potential-based term
-# (Ng et al. 1999) pays the roll itself, sums to w * (phi_end - phi_start) over an episode, and
-# pays nothing for lying still or for rearing up (phi is 0 at every pitch).  Opt-in (tumbler train
-# --righting W); hind.pt's get-up segments used W = 2 and 4 (README, Measured results, Recovery).
+# Getting up from a side or the back earns nothing in the terms above (the roll is clipped to 0),
+# so a potential-based term (Ng et al. 1999) pays the roll itself; opt-in, tumbler train
+# --righting W (docs/decisions.md, "Righting shaping").
 def roll_potential(gravity_body: np.ndarray) -> np.ndarray:
     """phi in [-1, 0], from the gravity direction g in the base frame: -(1 - cos roll) / 2 scaled
     by |g_yz|, i.e. (-g_z - |g_yz|) / 2.  0 belly-down at any pitch (on four feet or reared up on
@@ -184,20 +179,16 @@ GROUPS = {
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
 
-# Authors' rear-leg scales (facts.md §2) with these departures:
-#  - tracking_lin_vel 2.0 (1.0) at sigma 0.1: bipedal walking must outweigh the risk of stepping
-#    (facts.md §5); switched from 1.5 at sigma 0.25 at iteration 370 of the hind run, which stood
-#    but ignored the command (mean tracking term 0.21).
-#  - orientation 2.0 (0.8) on the one-sided form; the authors' extra g_z^2 -0.03 term is folded in.
-#    With 0.8 and the foot-force penalty below at the authors' weight, standing on four legs
-#    clipped the reward to 0 and the robot never reared up in our budget.
-#  - lifted_foot_force -0.01 per N on the summed lifted-foot forces (authors: -0.03 each + -0.03
-#    sum, i.e. ~3 units for a Go1 resting on its front feet, more than everything it can earn).
+# The rear-leg scales of the TumblerNet authors' code (theirs in brackets), with these departures:
+#  - tracking_lin_vel 2.0 (1.0), single_support 0.3 (new): bipedal walking must outweigh the risk
+#    of stepping (docs/decisions.md, "Making bipedal stepping pay").
+#  - orientation 2.0 (0.8), one-sided, the authors' extra g_z^2 term folded in, and
+#    lifted_foot_force -0.01 per N (-0.03 each + -0.03 sum): at the authors' weights standing on
+#    four legs clipped the reward to 0 (docs/decisions.md, "Orientation and lifted-foot force").
 #  - collision -2.0 (-1.0): kneeling on the shins must cost more than it steadies.
-#  - single_support 0.3: new, from our measurements (facts.md §5).
-#  - standing_tall 1.0: new (see the function), added at iteration ~420 of the hind run.
-#  - base_height -2.0 (-0.5): with heights in metres the authors' weight is ~0.03 at most; the
-#    stronger pull helps the robot rear up in fewer samples.
+#  - standing_tall 1.0: new (see the function; docs/decisions.md, "Standing tall").
+#  - base_height -2.0 (-0.5): in metres the authors' weight barely pulls, and a stronger pull helps
+#    the robot rear up in fewer samples (docs/decisions.md, "Base-height scale").
 _BIPED = {
     "tracking_lin_vel": 2.0, "tracking_ang_vel": 0.6,
     "collision": -2.0,

@@ -7,7 +7,7 @@ from ..sim.env import CONTROL_DT
 from ..sim.modes import get_mode, heading_yaw
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
-PAPER_TERRAINS = ("plane", "slope20", "uneven4", "uneven8")
+PAPER_TERRAINS = ("plane", "slope20", "uneven4", "uneven8", "rough4", "rough8")
 CHECKPOINT_STEPS = (200, 400, 600, 800, 1000)
 
 

@@ -4,12 +4,10 @@ TumblerNet, vanilla PPO, without r3 and without r5, for each seed, every run at 
 (--iterations PPO iterations of 1024 envs x 24 steps), quadruped mode on flat ground by default,
 as the paper trains; the suite then compares them on uneven4 / uneven8.
 
-The budget, 350 iterations (8.6 M samples), is the one at which quad.pt walks (0.92 m/s at a 0.8 m/s
-command).  Shorter budgets measure standing, not walking: at 60 and 150 iterations on uneven4 the
-TumblerNet run's mean forward velocity was 0.002 and 0.008 m/s, and at 250 on flat ground 0.025 m/s
-(seed 1; its velocity-tracking term was just starting to rise, ~50 iterations behind quad.pt's run).
-Each run is shipped to <dest>/<variant>_s<seed>.pt with its model card; files already there are
-kept, and a run an interruption stopped is resumed.  Measure them afterwards with
+The default budget is the one at which quad.pt walks; shorter budgets measure standing, not
+walking (docs/decisions.md, "Ablation budget").  Each run is shipped to
+<dest>/<variant>_s<seed>.pt with its model card; files already there are kept, and a run an
+interruption stopped is resumed.  Measure them afterwards with
 `tumbler eval --suite ablation --mode quad --update-card`."""
 from __future__ import annotations
 

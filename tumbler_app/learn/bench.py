@@ -68,10 +68,10 @@ def run_bench(args) -> int:
         print(f"tumbler bench: error: {problem}", file=sys.stderr)
         return 2
     if args.profile:
-        from tumbler_app.learn.profile import format_profile, profile_training
-        results = [profile_training(args.mode, n, args.iterations, args.threads, args.precision)
-                   for n in args.num_envs]
-        print(json.dumps({"profiles": results}) if args.json else "\n".join(map(format_profile, results)), flush=True)
+        from tumbler_app.learn.profile import format_profile, profile_json, profile_training
+        for n in args.num_envs:
+            result = profile_training(args.mode, n, args.iterations, args.threads, args.precision)
+            print(json.dumps(profile_json(result)) if args.json else format_profile(result), flush=True)
         return 0
     results = []
     for n in args.num_envs:

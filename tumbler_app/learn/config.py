@@ -1,8 +1,8 @@
 """The training configuration: one plain dict in rsl-rl 5.5's layout.
 
-PPO figures are the authors' (facts.md section 2): clip 0.2, value coef 1 (clipped), entropy 0.01
-(lower on two legs, see ENTROPY_COEF),
-5 epochs x 4 minibatches, lr 1e-3 with adaptive KL 0.01, gamma 0.99, lambda 0.95, 24 steps/env.
+PPO settings are those of the TumblerNet authors' code: clip 0.2, value coef 1 (clipped), entropy
+0.01 (lower on two legs, see ENTROPY_COEF), 5 epochs x 4 minibatches, lr 1e-3 with adaptive KL
+0.01, gamma 0.99, lambda 0.95, 24 steps/env.
 Classes are named as "module:Class" strings so the dict stays JSON-serialisable (run cards).
 """
 from __future__ import annotations
@@ -22,9 +22,8 @@ def env_ablation(ablation: str) -> str:
 
 PRECISIONS = ("fp32", "bf16")
 
-# Entropy bonus.  Departure on two legs: with the authors' 0.01 our hind run's action std rose
-# from 1.00 to 1.04 over 464 iterations (quad: fell to 0.58), i.e. 0.26 rad of exploration noise
-# per joint on a robot balancing on two feet; a smaller bonus lets PPO narrow it.
+# Entropy bonus.  Departure on two legs: at the authors' 0.01 the action noise did not narrow on a
+# robot balancing on two feet (docs/decisions.md, "Lower entropy bonus on two legs").
 ENTROPY_COEF = {"quad": 0.01, "hind": 0.003, "front": 0.003}
 
 
@@ -70,9 +69,8 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             "entropy_coef": entropy_coef,
             "num_learning_epochs": 5,
             "num_mini_batches": 4,
-            # the start of the adaptive schedule; a fine-tune (--init) starts lower (--learning-rate):
-            # at 1e-3 the first updates after --init undid what the run was resumed for (measured:
-            # quad.pt's front->quad fell from 0.93 to 0.66 within 13 iterations)
+            # the start of the adaptive schedule; a fine-tune (--init) starts lower (--learning-rate),
+            # or its first updates undo what it resumed for (docs/decisions.md, "Fine-tune learning rate")
             "learning_rate": learning_rate,
             "schedule": "adaptive",
             "desired_kl": 0.01,
@@ -81,7 +79,7 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             "max_grad_norm": 1.0,
             # bf16: networks under bfloat16 autocast, outputs/weights/optimizer float32 (ppo.py)
             "use_mixed_precision": precision == "bf16",
-            # left-right mirror loss (learn/symmetry.py); 0 = off (hind.pt's last segment used 0.1)
+            # left-right mirror loss (learn/symmetry.py); 0 = off (docs/decisions.md, "Mirror loss")
             "mirror_coef": mirror_coef,
         },
     }

@@ -58,6 +58,7 @@ def profile_training(mode: str = "hind", num_envs: int = 1024, iterations: int =
             totals.clear()
             runner.learn(iterations)
         rows = read_history(run_dir)[-iterations:]
+        raw_steps_per_s = _raw_steps_per_s(env)
         if runner.logger.writer is not None:
             runner.logger.writer.close()
         env.close()
@@ -70,7 +71,30 @@ def profile_training(mode: str = "hind", num_envs: int = 1024, iterations: int =
     total = collect + update
     return {"mode": mode, "num_envs": num_envs, "threads": threads, "precision": precision, "iterations": iterations,
             "seconds_per_iteration": {k: round(phases[k], 3) for k in PHASES}, "total_s": round(total, 3),
-            "samples_per_s": round(num_envs * cfg["num_steps_per_env"] / total, 1)}
+            "samples_per_s": round(num_envs * cfg["num_steps_per_env"] / total, 1),
+            "raw_steps_per_s": round(raw_steps_per_s, 1)}
+
+
+def _raw_steps_per_s(env, seconds: float = 3.0) -> float:
+    """Control steps per second of bare mj_step on the same envs (4 substeps each, no env work):
+    the ceiling that end-to-end training is measured against."""
+    control = env._latency_control()
+    env.physics.step(control)
+    steps, started = 0, time.perf_counter()
+    while time.perf_counter() - started < seconds:
+        env.physics.step(control)
+        steps += 1
+    return steps * env.num_envs / (time.perf_counter() - started)
+
+
+def profile_json(result: dict) -> dict:
+    """The one-line form: samples/s against raw mj_step steps/s, and the phases in seconds."""
+    p = result["seconds_per_iteration"]
+    return {"num_envs": result["num_envs"], "samples_per_s": result["samples_per_s"],
+            "raw_steps_per_s": result["raw_steps_per_s"],
+            "ratio": round(result["samples_per_s"] / result["raw_steps_per_s"], 3),
+            "phases": {"physics": p["physics"], "env": p["env"], "policy": p["policy_forward"],
+                       "bookkeeping": p["other_collection"], "update": p["ppo_update"]}}
 
 
 def format_profile(result: dict) -> str:
@@ -81,4 +105,6 @@ def format_profile(result: dict) -> str:
         seconds = result["seconds_per_iteration"][name]
         lines.append(f"  {name.replace('_', ' '):17s} {seconds:6.3f} s  {100 * seconds / total:5.1f}%")
     lines.append(f"  {'total':17s} {total:6.3f} s  -> {result['samples_per_s']:.0f} samples/s end to end")
+    lines.append(f"  raw mj_step        {result['raw_steps_per_s']:.0f} control steps/s "
+                 f"(end to end / raw = {result['samples_per_s'] / result['raw_steps_per_s']:.2f})")
     return "\n".join(lines)

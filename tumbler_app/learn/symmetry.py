@@ -4,10 +4,10 @@ symmetric and low-energy locomotion", eq. 3):
 
     L_mirror = mean || mu(M_o s) - M_a mu(s) ||^2
 
-Why: a hind policy trained with fallen starts learned to get up from lying on its right side
-(0.91 of the agents) but not from its left (0.03; 97% stuck leaning on it), a skill the robot's
-symmetry hands over for free.  The loss pulls each state's action towards the mirror image of
-what the policy does in the mirrored state.
+Why: a hind policy trained with fallen starts learned to get up from one side but not from the
+other, a skill the robot's symmetry hands over for free (docs/decisions.md, "Mirror loss").  The
+loss pulls each state's action towards the mirror image of what the policy does in the mirrored
+state.
 
 The maps, for a reflection S = diag(1, -1, 1):
   polar vectors (gravity, velocity, CoM-CoP):  (x, y, z) -> (x, -y, z)

@@ -32,7 +32,7 @@ RUN_FILE = "run.json"
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
                   "episode_s", "randomization", "push_interval_range", "curriculum_init_level")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
-HANDOVER_AGENTS = 256                 # agents per recorded policy: ~6.9k states each, ~12 s
+HANDOVER_AGENTS = 256                 # agents per recorded policy (docs/decisions.md, "Handover bank size")
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
 FIXED_ON_RESUME = ("mode", "ablation", "beta", "num_envs", "terrain", "seed")
 

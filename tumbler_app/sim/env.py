@@ -35,10 +35,8 @@ CONTACT_N = 1.0           # a foot is in contact above 1 N
 PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM + 2
 CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
 # Where episodes start (quadruped stance, the mode's own stance, fallen).  On two legs half the
-# starts are already standing, so balancing tall is practised from the first iteration instead of
-# only after rearing up (our first runs found kneeling on the shins first).  Rearing up is the
-# easy part (learned within ~100 iterations); balancing is where the samples go: a policy trained
-# with 60% quadruped starts fell onto its front feet after a median 2.0 s standing.
+# starts are already standing: rearing up is easy, balancing is where the samples go
+# (docs/decisions.md, "Reset shares").
 RESET_SHARES = {"quad": (0.8, 0.1, 0.1), "hind": (0.4, 0.5, 0.1), "front": (0.4, 0.5, 0.1)}
 
 
@@ -340,10 +338,8 @@ class TumblerEnv:
     def _done_flags(self, q: dict):
         """Trunk or hip on the ground ends an episode (authors); so does thigh or calf contact
         (departure; the authors only penalise it, and the paper's evaluation counts it as a
-        failure).  Measured: with the penalty alone our hind policy learned to kneel on its rear
-        shins (RL_calf touching in 43% of steps at iteration 368, and still after 100 more
-        iterations with a doubled penalty); switching termination on under that kneeling policy
-        collapsed it (3% standing), so a hind run trains with it from the start."""
+        failure), from the start of a run: with the penalty alone our hind policy learned to kneel
+        on its rear shins (docs/decisions.md, "Limb contact ends the episode")."""
         self.grace_steps -= 1
         armed = self.grace_steps <= 0
         touching = np.zeros(self.num_envs, bool)
@@ -352,9 +348,9 @@ class TumblerEnv:
         if self.config.terminate_on_limb_contact:
             touching |= q["limb_contacts"] > 0
         if self.config.terminate_on_lifted_contact and self.mode.lifted.any():
-            # Departure: the authors only penalise lifted-foot forces.  Measured: with the penalty
-            # alone our hind policy rose in 0.5 s but put its front feet down 20-30% of the time
-            # (the survival bar asks for >= 90% up), so once it has stood, a touch ends the episode.
+            # Departure: the authors only penalise lifted-foot forces, which left our hind policy
+            # putting its front feet down too often; once it has stood, a touch ends the episode
+            # (docs/decisions.md, "Lifted-foot touch ends the episode").
             lifted_down = (q["feet_contact"] & self.mode.lifted).any(axis=1)
             self.has_stood |= (q["up_cos"] > STAND_COS) & ~lifted_down
             touching |= self.has_stood & lifted_down
@@ -471,9 +467,10 @@ class TumblerEnv:
         return xy, yaw
 
     def _stance_states(self, rows: np.ndarray, mode_name: str | None) -> np.ndarray:
-        """States in a stance: quadruped (authors' reset: base 0.34 m, joints default x U(0.8, 1.2),
-        base velocities U(-0.5, 0.5)), or a bipedal stance (mode_name hind/front; for quad envs a
-        random one of the two, so the quad policy learns to come down)."""
+        """States in a stance, joints = the stance pose x U(0.9, 1.1): quadruped (the authors' reset,
+        base 0.34 m, base velocities within their U(-0.5, 0.5), joints narrower than their
+        U(0.5, 1.5)), or a bipedal stance (mode_name hind/front; for quad envs a random one of the
+        two, so the quad policy learns to come down)."""
         k = len(rows)
         st = np.tile(self.physics.state[0] * 0.0, (k, 1))
         if k == 0:
@@ -500,9 +497,9 @@ class TumblerEnv:
         """Quad envs' bipedal starts part of the way up: a fraction f ~ U(biped_tilt) of the hind
         or front stance's pitch, with the joints blended from the quadruped pose to the stance
         pose by the same fraction (that keeps the stance legs roughly vertical in the world), so
-        coming down is practised from every tilt, not only from the full stance.  Measured: with
-        full-tilt starts only, the quad policy never learned to come down from the front stance
-        (front->quad 0.00).  The base height is set afterwards by _lower_onto_feet."""
+        coming down is practised from every tilt: from the full stance alone the quad policy did not
+        learn it (docs/decisions.md, "Tilted bipedal starts").  The base height is set afterwards by
+        _lower_onto_feet."""
         k = len(rows)
         st = np.tile(self.physics.state[0] * 0.0, (k, 1))
         if k == 0:

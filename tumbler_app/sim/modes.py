@@ -57,9 +57,7 @@ FRONT = Mode("front", (False, False, True, True), (-1.0, 0.0, 0.0), (0.0, 0.0, 1
 MODES = {m.name: m for m in (QUAD, HIND, FRONT)}
 MODE_NAMES = tuple(MODES)      # the one list of mode names, in the order the UI shows them
 # Hind <-> front goes through the quad policy for this long: neither bipedal policy learned to
-# take over from the other.  `tumbler eval --suite transitions` measures it ("via_quad"); with
-# the shipped files, 100 agents, seed 0: hind -> front 0.19 direct, 0.91 / 0.99 / 0.99 via quad
-# for 0.5 / 1.0 / 1.5 s; front -> hind 0.00 direct, 0.91 / 0.93 / 0.91.
+# take over from the other (docs/decisions.md, "Hind <-> front via quad").
 VIA_QUAD_S = 1.0
 # Command ranges (vx, vy m/s; yaw rate rad/s).  The authors use [-1, 1] for all three; on two
 # legs we train the range the evaluation asks for plus a margin (the paper's 0.8 m/s forward).

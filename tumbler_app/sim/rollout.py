@@ -56,8 +56,8 @@ class PostureTracker:
         cos = up_alignment(q["rot"], m)
         ok = (cos > STAND_COS) & (q["base_height"] > 0.75 * m.target_height)
         # On its feet, not thrown into the air: a stance foot touched down within FLIGHT_STEPS.
-        # The flight phase of a hopping or bounding gait is not a fall (measured: a front-leg
-        # policy had both front feet up in 33% of final frames while balancing at up_cos 0.98).
+        # The flight phase of a hopping or bounding gait is not a fall (docs/decisions.md,
+        # "Flight phase is not a fall").
         ok &= self.airborne_steps <= FLIGHT_STEPS
         if m.lifted.any():
             ok &= ~(q["feet_contact"] & m.lifted).any(axis=1)

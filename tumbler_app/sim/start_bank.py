@@ -2,12 +2,10 @@
 
 The quad policy has to take over from the hind and front policies mid-stride.  Static stances
 (even tilted part of the way, see TumblerEnv._tilted_biped_states) are not the states it meets
-then: a walking bipedal policy leaves it moving joints, a swinging body and a foot in the air.
-Measured: trained on static stances only, the quad policy came down from full front stances
-56% of the time but took over from the walking front policy 77% of the time, and more training
-on the same starts did not raise it.  So we record the states of the bipedal policies walking
-and start a share of the quad episodes from them (the training runs record the bank themselves:
-learn/handover.py).
+then: a walking bipedal policy leaves it moving joints, a swinging body and a foot in the air,
+and more training on static starts did not close that gap (docs/decisions.md, "Handover start
+bank").  So we record the states of the bipedal policies walking and start a share of the quad
+episodes from them (the training runs record the bank themselves: learn/handover.py).
 
 The file is a plain .npz (no pickles): states (k, nstate) in MuJoCo's FULLPHYSICS layout, and
 the modes they came from.
