@@ -33,7 +33,13 @@ def read_history(run_dir: Path) -> list[dict]:
     path = Path(run_dir) / HISTORY_FILE
     if not path.is_file():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    records = []
+    for line in path.read_text().splitlines():
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:   # the last line of a run killed mid-append
+            continue
+    return records
 
 
 def read_progress(run_dir: Path) -> dict | None:
@@ -45,7 +51,9 @@ def truncate_history(run_dir: Path, iterations_done: int) -> list[dict]:
     """On resume, drop records of iterations after the checkpoint: they are trained again."""
     kept = [r for r in read_history(run_dir) if r["iteration"] <= iterations_done]
     path = Path(run_dir) / HISTORY_FILE
-    path.write_text("".join(json.dumps(r) + "\n" for r in kept))
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
+    os.replace(tmp, path)
     return kept
 
 

@@ -45,8 +45,8 @@ QUAD = Mode("quad", (False, False, False, False), (0.0, 0.0, 1.0), (1.0, 0.0, 0.
 # Nose up: rear feet under the hips with the knees bent to mid-range (thigh 2.4, calf -1.65: base
 # 0.50 m up); front legs folded.  Departure: the authors' 0.55 m target leaves the Go1's knee
 # ~0.4 rad from its extension limit (base 0.60 m with a straight leg).  Our policies trained
-# against 0.55 stood on knees locked at the limit (zero servo effort) and, with no slack left to
-# step, fell after a median 2 s.
+# against 0.55 stood on knees locked at the limit, with no slack left to step (docs/decisions.md,
+# "Hind stance height").
 HIND = Mode("hind", (True, True, False, False), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.50, -np.pi / 2,
             (0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 2.4, -1.65, -0.1, 2.4, -1.65))
 # Nose down: the thigh's lower limit (-0.686) lets the front feet reach only ~0.24 m below the
