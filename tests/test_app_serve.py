@@ -86,3 +86,16 @@ def test_serves_for_max_seconds_and_writes_the_recording(capsys, tmp_path, untra
     assert code == 0
     assert "open http://127.0.0.1:" in out
     assert rrd.is_file() and rrd.stat().st_size > 0
+
+
+def test_a_host_beyond_loopback_warns_that_anyone_can_drive(capsys, tmp_path, untrained_checkpoints):
+    from tumbler_app.app.serve import _is_loopback
+    assert _is_loopback("127.0.0.1") and _is_loopback("::1") and _is_loopback("localhost")
+    assert not _is_loopback("0.0.0.0") and not _is_loopback("192.0.2.7") and not _is_loopback("myhost")
+    code = run_serve(parse("--checkpoints", str(untrained_checkpoints), "--host", "0.0.0.0", "--port",
+                           str(free_port()), "--rerun", "off", "--max-seconds", "0.5"))
+    err = capsys.readouterr().err
+    assert code == 0 and "anyone who can reach this port can drive the robot" in err
+    code = run_serve(parse("--checkpoints", str(untrained_checkpoints), "--port", str(free_port()),
+                           "--rerun", "off", "--max-seconds", "0.5"))
+    assert code == 0 and "anyone who can reach" not in capsys.readouterr().err

@@ -116,10 +116,23 @@ def run_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False     # a host name: it may resolve to anything
+
+
 def _announce(app, args, rerun) -> None:
     print(f"TumblerNet teleop: open {app.url} in a browser", flush=True)
-    if args.host in ("0.0.0.0", "::"):
-        print(f"  listening on all interfaces, port {app.server.get_port()}", flush=True)
+    if not _is_loopback(args.host):
+        where = "all interfaces" if args.host in ("0.0.0.0", "::") else args.host
+        print(f"  WARNING: listening on {where}, port {app.server.get_port()}: anyone who can reach this port "
+              f"can drive the robot (there is no login); use --host 127.0.0.1 to keep it to this machine",
+              file=sys.stderr, flush=True)
     if rerun.enabled:
         print(f"  Rerun recording: {rerun.rrd_path}", flush=True)
     if rerun.viewer_url:
