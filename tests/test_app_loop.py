@@ -63,7 +63,8 @@ def test_out_of_range_gui_values_are_clamped(app):
     app.panel.yaw.value = -3.0
     app.panel.push_strength.value = 50.0
     app.tick()
-    assert app.last_report.command.tolist() == [1.0, 0.0, -1.0]
+    assert app.last_report.command.tolist() == [0.8, 0.0, -0.8]     # the hind policy's trained range
+    assert app.panel.vx.value == 0.8 and app.panel.yaw.value == -0.8   # the sliders show it
     assert app.panel._strength() == 3.0
 
 
@@ -84,3 +85,22 @@ def test_mode_switch_and_terrain_change_from_the_panel(app):
     actions.push(None, 1.0)                  # random direction
     app.tick()
     assert app.counts["push"] == 2
+
+
+def test_slow_motion_paces_the_wall_clock_not_the_physics(app):
+    """At 0.25x simulated time advances at about a quarter of wall time; every step is still
+    4 x 5 ms of physics and one 50 Hz policy step."""
+    import time
+    app.set_speed(0.25)
+    start_sim, start = app.sim.sim_time, time.monotonic()
+    app.run(max_seconds=2.0)
+    rate = (app.sim.sim_time - start_sim) / (time.monotonic() - start)
+    assert rate == pytest.approx(0.25, abs=0.05)
+    assert app.sim.data.time == pytest.approx(app.sim.sim_time, abs=0.02 * 2)   # 20 ms of physics per step
+    assert "speed ×0.25" in app.readouts.status.content
+    with pytest.raises(ValueError, match="not offered"):
+        app.set_speed(3.0)
+    app.set_speed(2.0)
+    steps = app.last_report.step
+    app.tick()
+    assert app.last_report.step == steps + 2      # faster than real time: two control steps a tick

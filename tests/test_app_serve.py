@@ -99,3 +99,8 @@ def test_a_host_beyond_loopback_warns_that_anyone_can_drive(capsys, tmp_path, un
     code = run_serve(parse("--checkpoints", str(untrained_checkpoints), "--port", str(free_port()),
                            "--rerun", "off", "--max-seconds", "0.5"))
     assert code == 0 and "anyone who can reach" not in capsys.readouterr().err
+
+
+def test_a_speed_that_is_not_offered_is_refused(capsys, untrained_checkpoints):
+    code = run_serve(parse("--checkpoints", str(untrained_checkpoints), "--speed", "3", "--port", str(free_port())))
+    assert code == 2 and "--speed 3 is not offered" in capsys.readouterr().err

@@ -17,7 +17,7 @@ import viser
 from ..sim.timing import CONTROL_DT
 from .inbox import Inbox
 from .notices import Notifier
-from .pacing import RateMeter, RealTimeClock
+from .pacing import RateMeter, RealTimeClock, check_speed, ticks_for
 from .panel import ControlPanel, PanelActions
 from .policies import ModeCheckpoint
 from .readouts import LoopStatus, Readouts
@@ -63,6 +63,8 @@ class TumblerApp:
         self.panel = ControlPanel(self.server, self.notifier, self._actions(), checkpoints, mode, terrain)
         self.scene = RobotScene(self.server, self.sim.model)
         self._model_version = self.sim.model_version
+        self.speed = 1.0
+        self._steps_per_tick = 1
         self.clock = RealTimeClock(CONTROL_DT)
         self.sim_rate, self.frame_rate = RateMeter(), RateMeter()
         self.paused = False
@@ -89,6 +91,7 @@ class TumblerApp:
             set_terrain=lambda name: post(f"terrain {name}", lambda: self._set_terrain(name)),
             set_paused=self._set_paused,
             single_step=lambda: post("single step", self._queue_single_step),
+            set_speed=lambda speed: post(f"speed {speed:g}x", lambda: self.set_speed(speed)),
         )
 
     def _push(self, direction, strength: float) -> None:
@@ -106,6 +109,12 @@ class TumblerApp:
             self.sim.set_terrain(name)
         finally:
             self.panel.terrain.value = self.sim.terrain   # a failed change shows the terrain in use
+
+    def set_speed(self, speed: float) -> None:
+        """Pace the loop at `speed` x real time (pacing.SPEEDS)."""
+        self.speed = check_speed(float(speed))
+        self._steps_per_tick, self.clock.period = ticks_for(self.speed, CONTROL_DT)
+        self.clock.restart()
 
     def _set_paused(self, paused: bool) -> None:
         self.paused = paused
@@ -139,8 +148,10 @@ class TumblerApp:
         self._sync_view_options()
         stepped = False
         if not self.paused or self._single_steps > 0:
+            steps = 1 if self.paused else self._steps_per_tick
             self._single_steps = max(0, self._single_steps - 1)
-            self._handle(self.sim.step(self.panel.command()))
+            for _ in range(steps):
+                self._handle(self.sim.step(self.panel.command()))
             stepped = True
         # Drawing is skipped while the loop runs late, so physics keeps real time first.
         if (stepped or rebuilt) and self.clock.behind() < CONTROL_DT:
@@ -194,6 +205,6 @@ class TumblerApp:
 
     def _status(self) -> LoopStatus:
         return LoopStatus(
-            terrain=self.sim.terrain, paused=self.paused, real_time_factor=self.sim_rate.rate(),
+            terrain=self.sim.terrain, paused=self.paused, real_time_factor=self.sim_rate.rate(), speed=self.speed,
             frame_rate=self.frame_rate.rate(), policy_verdict=self.checkpoints[self.sim.mode].verdict(),
             falls=self.counts["fall"], recoveries=self.counts["recovery"], unstable_resets=self.counts["unstable"])

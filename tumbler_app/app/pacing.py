@@ -36,6 +36,23 @@ class RealTimeClock:
             self._next = self._now()
 
 
+SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0)    # the pacing the UI offers, x real time
+
+
+def check_speed(speed: float) -> float:
+    if speed not in SPEEDS:
+        raise ValueError(f"speed {speed:g} is not offered; choose from {', '.join(f'{s:g}' for s in SPEEDS)}")
+    return speed
+
+
+def ticks_for(speed: float, control_dt: float) -> tuple[int, float]:
+    """(control steps per tick, tick period in wall seconds) for a speed: the physics keeps its
+    5 ms steps and the policy its 50 Hz, only the wall-clock pacing changes.  Faster than real time
+    takes several steps per tick, so the page is not redrawn more often than at 1x."""
+    steps = max(1, int(round(speed)))
+    return steps, control_dt * steps / speed
+
+
 class RateMeter:
     """Amount per wall-clock second over a sliding window (frames, or simulated seconds)."""
 

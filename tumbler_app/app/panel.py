@@ -14,6 +14,7 @@ import viser
 from ..robot import TERRAINS
 from .notices import Notifier, guarded
 from .policies import MODE_LABELS, MODES, ModeCheckpoint, card_markdown
+from .pacing import SPEEDS, check_speed
 from .simulation import PUSH_MAX, command_range
 
 KEY_STEP = 0.1   # command change per key press
@@ -36,6 +37,7 @@ class PanelActions:
     set_terrain: Callable[[str], None]
     set_paused: Callable[[bool], None]
     single_step: Callable[[], None]
+    set_speed: Callable[[float], None]
 
 
 class ControlPanel:
@@ -136,6 +138,9 @@ class ControlPanel:
         with gui.add_folder("Simulation"):
             self.terrain = gui.add_dropdown("Terrain", options=list(TERRAINS), initial_value=terrain)
             self.terrain.on_update(self._guard("terrain change")(lambda _: self.actions.set_terrain(self._terrain())))
+            self.speed = gui.add_dropdown("Speed (x real time)", options=[f"{s:g}x" for s in SPEEDS],
+                                          initial_value="1x")
+            self.speed.on_update(self._guard("speed")(lambda _: self.actions.set_speed(self._speed())))
             self.pause_button = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
             self.pause_button.on_click(self._guard("pause")(lambda _: self.toggle_pause()))
             self.step_button = gui.add_button("Step 20 ms", icon=viser.Icon.PLAYER_TRACK_NEXT, disabled=True)
@@ -143,6 +148,13 @@ class ControlPanel:
             reset = gui.add_button("Reset robot", icon=viser.Icon.REFRESH)
             reset.on_click(self._guard("reset")(lambda _: self.actions.reset()))
             gui.add_markdown(" · ".join(f"`{k}` {v}" for k, v in TERRAIN_LABELS.items()))
+
+    def _speed(self) -> float:
+        value = str(self.speed.value).rstrip("x")
+        try:
+            return check_speed(float(value))
+        except ValueError:
+            raise ValueError(f"unknown speed {self.speed.value!r}") from None
 
     def _terrain(self) -> str:
         value = self.terrain.value

@@ -34,6 +34,7 @@ class LoopStatus:
     falls: int
     recoveries: int
     unstable_resets: int
+    speed: float = 1.0                 # the target pacing, x real time
 
 
 def _samples(r: StepReport) -> np.ndarray:
@@ -127,7 +128,7 @@ class Readouts:
     def _status_markdown(self, s: LoopStatus) -> str:
         r = self.last
         mode = MODE_LABELS.get(r.mode, r.mode) if r else "—"
-        run = "**paused**" if s.paused else f"real time ×{s.real_time_factor:.2f}"
+        run = "**paused**" if s.paused else f"speed ×{s.speed:g} (actual ×{s.real_time_factor:.2f})"
         return (f"**{mode}** · {_stance(r)} · {s.terrain}  \n"
                 f"{run} · {s.frame_rate:.0f} fps · falls {s.falls} · recoveries {s.recoveries}"
                 + (f" · unstable resets {s.unstable_resets}" if s.unstable_resets else "")

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..robot.terrain import TERRAINS
 from ..sim.modes import MODE_NAMES as MODES
+from .pacing import SPEEDS
 from .preflight import PreflightError, check_port_free, check_writable_file
 
 EXIT_USAGE = 2
@@ -31,6 +32,9 @@ def add_serve_args(parser: argparse.ArgumentParser) -> None:
                         help="folder with <mode>.pt and <mode>.json model cards (default checkpoints/)")
     parser.add_argument("--mode", choices=MODES, default="hind", help="mode to start in (default hind)")
     parser.add_argument("--terrain", choices=TERRAINS, default="plane", help="ground to start on (default plane)")
+    parser.add_argument("--speed", type=float, default=1.0,
+                        help=f"pacing, x real time: one of {', '.join(f'{s:g}' for s in SPEEDS)} (default 1; "
+                             f"the physics keeps its 5 ms steps, only the wall clock changes)")
     parser.add_argument("--rerun", choices=("file", "serve", "off"), default="file",
                         help="file: log every control step to --rrd; serve: the file plus a live gRPC stream "
                              "on 127.0.0.1:--rerun-port for a Rerun viewer; off: no logging (default file)")
@@ -74,6 +78,9 @@ def run_serve(args: argparse.Namespace) -> int:
             check_writable_file(args.rrd, "the Rerun recording")
         if args.rerun == "serve":
             check_port_free("127.0.0.1", args.rerun_port, "the Rerun gRPC server")
+        if args.speed not in SPEEDS:
+            raise PreflightError(f"--speed {args.speed:g} is not offered; choose from "
+                                 f"{', '.join(f'{s:g}' for s in SPEEDS)}")
         if not args.rrd_max_mb > 0:
             raise PreflightError(f"--rrd-max-mb must be positive, got {args.rrd_max_mb}")
         if args.max_seconds is not None and not args.max_seconds > 0:
@@ -104,6 +111,8 @@ def run_serve(args: argparse.Namespace) -> int:
     except PortInUse as exc:
         rerun.close()
         return _fail(f"{exc}; choose another --port")
+    app.set_speed(args.speed)
+    app.panel.speed.value = f"{args.speed:g}x"
     _announce(app, args, rerun)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, lambda *_: app.stop())   # `docker stop` ends the loop cleanly
