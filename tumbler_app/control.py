@@ -12,8 +12,9 @@ training environment's own (sim/observations.py), so the policy sees the same nu
         step = controller.step(data, command=np.array([0.5, 0.0, 0.0]))   # 50 Hz
         mujoco.mj_step(model, data, nstep=controller.substeps)
 
-The app and the evaluator both use this class: the app through `step` on one MjData, the
-batched evaluator through `act` on observation arrays built by the same functions.
+The app drives the robot through `step` on one MjData.  The batched evaluator steps the training
+env and calls the policy directly; both build the observation with sim/observations.py and the
+truth with sim/measure.py, and tests/test_parity.py checks that one state gives both the same.
 """
 from __future__ import annotations
 
@@ -22,9 +23,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from . import balance
 from .robot import RobotIndex, names
 from .sim import observations as ob
+from .sim.measure import balance_state
 from .sim.modes import STAND_COS, get_mode, up_alignment
 
 
@@ -155,12 +156,16 @@ class Truth:
 
 
 class TruthProbe:
-    """Ground truth the estimator is judged against, from one MjData (the app's view):
-    CoM from MuJoCo's subtree CoM of the base (eq. 8), CoP from the feet's contact normal forces
-    (eq. 9), and the VHIP / cart-table quantities (eqs. 10-12)."""
+    """Ground truth the estimator is judged against, from one MjData (the app's view): CoM from
+    MuJoCo's subtree CoM of the base (eq. 8), each foot's summed ground normal force at its foot
+    site (the contact point where a model has no such site), and from those the training env's
+    own balance quantities (sim/measure.py).  ground(x, y) gives the height under an airborne
+    robot's CoM (default: a floor at z = 0)."""
 
-    def __init__(self, model: mujoco.MjModel):
+    def __init__(self, model: mujoco.MjModel, ground=None):
         self.model = model
+        self.ground = ground
+        self.foot_sites = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f) for f in names.FEET]
         free = base_free_joint(model)
         self.base_body = model.jnt_bodyid[free]
         self.base_qvel = model.jnt_dofadr[free]
@@ -180,7 +185,7 @@ class TruthProbe:
         m = self.model
         rot = data.xmat[self.base_body].reshape(3, 3)
         com = data.subtree_com[self.base_body].copy()
-        pts, forces, feet = [], [], np.zeros(4, bool)
+        pts, forces = np.zeros((4, 3)), np.zeros(4)
         trunk = limb = False
         for k in range(data.ncon):
             c = data.contact[k]
@@ -192,36 +197,34 @@ class TruthProbe:
             g, b = (g2, b2) if ground1 else (g1, b1)
             if g in self.foot_geoms:
                 mujoco.mj_contactForce(m, data, k, self._force)
-                pts.append(c.pos.copy())
-                forces.append(abs(self._force[0]))
-                feet[self.foot_geoms[g]] |= abs(self._force[0]) > 1.0
+                i = self.foot_geoms[g]
+                forces[i] += abs(self._force[0])
+                pts[i] = data.site_xpos[self.foot_sites[i]] if self.foot_sites[i] >= 0 else c.pos
             elif b in self.trunk_bodies:
                 trunk = True
             elif b in self.limb_bodies:
                 limb = True
-        fallback = np.array([com[0], com[1], com[2] - 0.3])[None]
-        if pts:
-            cop = balance.center_of_pressure(np.array(pts)[None], np.array(forces)[None], fallback=fallback)[0]
-        else:
-            cop = fallback[0]
-        c_world = balance.com_cop_vector(com, cop)
+        for i, s in enumerate(self.foot_sites):
+            if s >= 0 and forces[i] == 0.0:
+                pts[i] = data.site_xpos[s]
+        under = float(self.ground(com[0], com[1])) if self.ground is not None else 0.0
+        b = balance_state(rot[None], com[None], pts[None], forces[None], np.array([under]))
         v_world = data.qvel[self.base_qvel: self.base_qvel + 3]
         return Truth(
-            body_velocity=rot.T @ v_world, com=com, cop=cop, com_cop_base=rot.T @ c_world,
-            com_cop_world=c_world, theta=float(balance.vhip_angle(c_world)),
-            handle=float(balance.cart_table_handle(c_world)),
+            body_velocity=rot.T @ v_world, com=com, cop=b["cop"][0], com_cop_base=b["c_base"][0],
+            com_cop_world=b["c_world"][0], theta=float(b["theta"][0]), handle=float(b["handle"][0]),
             up_cos=float(up_alignment(rot[None], get_mode(mode))[0]), trunk_contact=trunk, limb_contact=limb,
-            feet_contact=feet)
+            feet_contact=b["feet_contact"][0])
 
 
 _PROBES: dict = {}
 
 
-def measure_truth(model: mujoco.MjModel, data: mujoco.MjData, mode: str) -> Truth:
-    """TruthProbe(model).measure(data, mode), with the probe cached per model."""
+def measure_truth(model: mujoco.MjModel, data: mujoco.MjData, mode: str, ground=None) -> Truth:
+    """TruthProbe(model, ground).measure(data, mode), with the probe cached per model."""
     probe = _PROBES.get(id(model))
-    if probe is None or probe.model is not model:
-        probe = _PROBES[id(model)] = TruthProbe(model)
+    if probe is None or probe.model is not model or probe.ground is not ground:
+        probe = _PROBES[id(model)] = TruthProbe(model, ground)
     return probe.measure(data, mode)
 
 

@@ -190,7 +190,7 @@ class LiveSimulation:
         command = clamp_command(command, self.mode)
         m, d = self.model, self.data
         # Truth is measured on the state the controller observes, so estimate and truth line up.
-        truth = control.measure_truth(m, d, self.mode)
+        truth = control.measure_truth(m, d, self.mode, self.ground)
         out = self.controller.step(d, command)
         rot = self.base_rotation()
         joint_pos = d.qpos[self.index.qpos_adr].copy()

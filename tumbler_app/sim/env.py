@@ -26,10 +26,10 @@ from .modes import COMMAND_RANGES, MODES, STAND_COS, get_mode, heading_yaw, up_a
 from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .spawn import place_on_ground, quat_yaw_pitch_roll
+from .measure import balance_state
 from .start_bank import draw_bank_states, load_start_bank
 from .timing import CONTROL_DT, MAX_QVEL, SUBSTEPS
 
-CONTACT_N = 1.0           # a foot is in contact above 1 N
 # privileged: body vel (3), CoM-CoP base (3), feet heights (4), contacts (4), push xy (2), theta,
 # handle (2), DR parameters, terrain level and ground softness (2)
 PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM + 2
@@ -308,12 +308,7 @@ class TumblerEnv:
         feet_pos = sd[:, L["feet_pos"]].reshape(-1, 4, 3)
         feet_force = sd[:, L["feet_force"]]
         com = sd[:, L["com"]]
-        ground_under_com = self.ground(com[:, 0], com[:, 1])
-        cop = balance.center_of_pressure(
-            feet_pos, feet_force, fallback=np.stack([com[:, 0], com[:, 1], ground_under_com], 1))
-        c_world = balance.com_cop_vector(com, cop)
-        length = np.linalg.norm(c_world, axis=1)
-        theta = balance.vhip_angle(c_world)
+        bal = balance_state(rot, com, feet_pos, feet_force, self.ground(com[:, 0], com[:, 1]))
         v_local = sd[:, L["base_linvel_local"]]
         v_world = balance.base_to_world(v_local, rot)
         w_local = sd[:, L["gyro"]]
@@ -321,15 +316,13 @@ class TumblerEnv:
         yaw = heading_yaw(rot, self.mode)
         contacts = sd[:, L["ground_contacts"]] > 0
         return dict(
-            rot=rot, base_pos=base_pos, feet_pos=feet_pos, feet_force=feet_force, com=com, cop=cop,
-            c_world=c_world, c_base=balance.world_to_base(c_world, rot), length=length, theta=theta,
-            handle=balance.cart_table_handle(c_world), v_local=v_local, v_world=v_world,
+            rot=rot, base_pos=base_pos, feet_pos=feet_pos, feet_force=feet_force, com=com, **bal,
+            v_local=v_local, v_world=v_world,
             v_heading=world_to_heading(v_world, yaw), w_local=w_local, w_world=w_world,
             up_cos=up_alignment(rot, self.mode), gravity_body=ob.projected_gravity(rot),
             up_world=rot @ np.asarray(self.mode.up_axis),
             base_height=base_pos[:, 2] - self.ground(base_pos[:, 0], base_pos[:, 1]),
             feet_height=feet_pos[:, :, 2] - self.ground(feet_pos[:, :, 0], feet_pos[:, :, 1]),
-            feet_contact=feet_force > CONTACT_N,
             trunk_contact=contacts[:, 0] | contacts[:, 1:5].any(axis=1),
             limb_contacts=contacts[:, 5:13].sum(axis=1),
             q=st[:, self.qadr], qd=st[:, self.vadr],
