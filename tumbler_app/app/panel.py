@@ -24,8 +24,9 @@ PUSH_ROWS = (
     ("sides", (("←", (0, 1)), ("Random", None), ("→", (0, -1)))),
     ("behind", (("↙", (-1, 1)), ("↓", (-1, 0)), ("↘", (-1, -1)))),
 )
-TERRAIN_LABELS = {"plane": "plane", "slope": "slope 20°", "uneven4": "uneven ±4 cm",
-                  "uneven8": "uneven ±8 cm", "soft": "soft ground"}
+TERRAIN_LABELS = {"plane": "plane", "slope": "slope 20°", "uneven4": "the paper's uneven ±4 cm",
+                  "uneven8": "uneven ±8 cm", "rough4": "rough ±4 cm (every 10 cm)", "rough8": "rough ±8 cm",
+                  "hills": "hills ±10 cm", "soft": "soft ground", "mixed": "the training tiles"}
 
 
 @dataclass

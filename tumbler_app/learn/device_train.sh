@@ -9,6 +9,7 @@
 # then run it there with `.whl` (and any runs/ folder to resume) carried:
 #   bash tumbler_app/learn/device_train.sh MINUTES tumbler-train-args...
 #   e.g. bash tumbler_app/learn/device_train.sh 8 --mode front --init runs/front/model_1200.pt
+#   or   bash tumbler_app/learn/device_train.sh 8 --recipe hind-robust   (carry runs/ to resume it)
 # WHEELS="mujoco==4.0.1 mujoco-core==4.0.1 mujoco-studio==4.0.1 glfw pyopengl rsl-rl-lib==5.5.1
 #         tensordict==0.15.7 pyvers GitPython==3.2.1 gitdb smmap"
 set -uo pipefail
@@ -19,9 +20,16 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MUJOCO_GL=egl
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/device.txt"
 run=/tmp/run
 # 4096 envs: 4x this CPU machine's batch for the same 24-step rollouts; SIGTERM saves a checkpoint
+# a recipe (--recipe NAME) sets its own batch through --set; a plain run takes the flags
+case " $* " in
+  *" --recipe "*) batch=(--set num_envs=4096 --set ppo.precision=bf16) ;;
+  *) batch=(--num-envs 4096 --precision bf16) ;;
+esac
 timeout -s TERM "$((minutes * 60))" python3 -m tumbler_app.cli train --device cuda --threads "$(nproc)" \
-    --num-envs 4096 --precision bf16 --save-minutes 2 --keep 1 --run-dir "$run" "$@" 2>&1 | tee "$out/train.log"
-# at most 8 files come back: the newest checkpoint, the run's record and its curves
-cp "$(ls -v $run/model_*.pt | tail -1)" "$run/run.json" "$run/history.jsonl" "$run/progress.json" "$out/" 2>/dev/null
-cp "$run/learning_curves.png" "$out/" 2>/dev/null
+    "${batch[@]}" --save-minutes 2 --keep 1 --run-dir "$run" "$@" 2>&1 | tee "$out/train.log"
+# at most 8 files come back: the newest checkpoint, the run's record and its curves (a recipe
+# keeps one folder per stage: the newest stage's)
+stage=$(dirname "$(ls -t $run/model_*.pt $run/*/model_*.pt 2>/dev/null | head -1)")
+cp "$(ls -v $stage/model_*.pt | tail -1)" "$stage/run.json" "$stage/history.jsonl" "$stage/progress.json" "$out/" 2>/dev/null
+cp "$stage/learning_curves.png" "$out/" 2>/dev/null
 ls -la "$out"
