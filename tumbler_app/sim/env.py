@@ -22,10 +22,10 @@ from .. import balance
 from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from . import observations as ob
-from .modes import COMMAND_RANGES, MODES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
+from .modes import COMMAND_RANGES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
 from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
-from .spawn import place_on_ground, quat_yaw_pitch_roll
+from .starts import StartStates
 from .measure import balance_state
 from .start_bank import draw_bank_states, load_start_bank
 from .timing import CONTROL_DT, MAX_QVEL, SUBSTEPS
@@ -62,9 +62,9 @@ class EnvConfig:
     reset_shares: tuple | None = None      # quadruped stance, this mode's stance, fallen pose;
                                            # None: RESET_SHARES of the mode
     biped_tilt: tuple = (1.0, 1.0)         # quad envs' bipedal starts: fraction of the full stance
-                                           # tilt, U(lo, hi) (see _tilted_biped_states)
+                                           # tilt, U(lo, hi) (see sim/starts.py tilted_biped)
     fallen_tilt: tuple = (1.0, 1.0)        # fallen starts: fraction of the roll onto the side / back,
-                                           # U(lo, hi) (see _fallen_states)
+                                           # U(lo, hi) (see sim/starts.py fallen)
     start_bank: str | None = None          # quad envs: .npz of recorded bipedal states (start_bank.py)
     start_bank_share: float = 0.5          # the share of the bipedal starts drawn from it
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
@@ -167,6 +167,7 @@ class TumblerEnv:
         self.privileged = np.zeros((n, PRIVILEGED_DIM), dtype=np.float32)
         self.estimator_target = np.zeros((n, ob.ESTIMATE_DIM), dtype=np.float32)
         self.unstable_resets = 0
+        self.starts = StartStates(self)
         self.episode_sums: dict = {}
         self.reset_all()
 
@@ -296,7 +297,7 @@ class TumblerEnv:
         if bad.any():
             self.unstable_resets += int(bad.sum())
             # keep garbage out of every array computed from this state: park a valid state first
-            st[bad] = self._stance_states(np.flatnonzero(bad), "quad")
+            st[bad] = self.starts.stance(np.flatnonzero(bad), "quad")
             self.physics.refresh_sensors(np.flatnonzero(bad))
         return bad
 
@@ -408,26 +409,26 @@ class TumblerEnv:
         kind = self.rng.choice(3, size=len(rows), p=cfg.reset_shares or RESET_SHARES[self.mode.name])
         states = np.empty((len(rows), self.physics.nstate))
         quad, own, fallen = rows[kind == 0], rows[kind == 1], rows[kind == 2]
-        states[kind == 0] = self._stance_states(quad, "quad")
+        states[kind == 0] = self.starts.stance(quad, "quad")
         tilted = self.mode.name == "quad" and cfg.biped_tilt != (1.0, 1.0)
         if tilted:
-            own_states = self._tilted_biped_states(own)
+            own_states = self.starts.tilted_biped(own)
         else:
             own_mode = self.mode.name if self.mode.name != "quad" else None
-            own_states = self._stance_states(own, own_mode)
+            own_states = self.starts.stance(own, own_mode)
         banked = np.zeros(len(own), bool)
         if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
             banked = self.rng.random(len(own)) < cfg.start_bank_share
         if banked.any():
-            xy, _ = self._spawn_xy_yaw(own[banked])
+            xy, _ = self.starts.spawn_xy_yaw(own[banked])
             own_states[banked] = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy, self.ground,
                                                   self.base_qpos)
         states[kind == 1] = own_states
-        states[kind == 2] = self._fallen_states(fallen)
+        states[kind == 2] = self.starts.fallen(fallen)
         self.physics.state[rows] = states
         self.physics.refresh_sensors(rows)
         if tilted and (~banked).any():
-            self._lower_onto_feet(own[~banked])
+            self.starts.lower_onto_feet(own[~banked])
         self.grace_steps[rows] = 0
         self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)
@@ -448,100 +449,3 @@ class TumblerEnv:
             lo, hi = self.config.push_interval_range
             return self.rng.uniform(lo / 3 if first else lo, hi, k)
         return self.config.push_interval_s * self.rng.uniform(0.25 if first else 0.75, 1.25, k)
-
-    def _spawn_xy_yaw(self, rows: np.ndarray):
-        k = len(rows)
-        if self.curriculum is not None:
-            xy = self.curriculum.start_xy(rows)
-        else:
-            spread = 2.0 if self.terrain.kind in ("uneven", "rough", "hills") else 0.0
-            xy = self.rng.uniform(-spread, spread, (k, 2))
-        yaw = self.rng.uniform(-np.pi, np.pi, k)
-        return xy, yaw
-
-    def _stance_states(self, rows: np.ndarray, mode_name: str | None) -> np.ndarray:
-        """States in a stance, joints = the stance pose x U(0.9, 1.1): quadruped (the authors' reset,
-        base 0.34 m, base velocities within their U(-0.5, 0.5), joints narrower than their
-        U(0.5, 1.5)), or a bipedal stance (mode_name hind/front; for quad envs a random one of the
-        two, so the quad policy learns to come down)."""
-        k = len(rows)
-        st = np.tile(self.physics.state[0] * 0.0, (k, 1))
-        if k == 0:
-            return st
-        xy, yaw = self._spawn_xy_yaw(rows)
-        if mode_name is None:
-            pick = self.rng.integers(0, 2, k)
-        else:
-            pick = np.zeros(k, int)
-        base_mode = [MODES[mode_name]] * 2 if mode_name else [MODES["hind"], MODES["front"]]
-        pitch = np.array([base_mode[p].stance_pitch for p in pick])
-        pose = np.array([base_mode[p].stance_pose for p in pick])
-        height = np.array([base_mode[p].target_height + 0.03 if mode_name != "quad" else 0.34 for p in pick])
-        pose = pose * self.rng.uniform(0.9, 1.1, (k, 12))
-        st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
-        position, quat = place_on_ground(self.ground, xy[:, 0], xy[:, 1], np.broadcast_to(height, k),
-                                         quat_yaw_pitch_roll(yaw, pitch, np.zeros(k)))
-        st[:, self.base_qpos[0:3]] = position
-        st[:, self.base_qpos[3:7]] = quat
-        st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
-        return st
-
-    def _tilted_biped_states(self, rows: np.ndarray) -> np.ndarray:
-        """Quad envs' bipedal starts part of the way up: a fraction f ~ U(biped_tilt) of the hind
-        or front stance's pitch, with the joints blended from the quadruped pose to the stance
-        pose by the same fraction (that keeps the stance legs roughly vertical in the world), so
-        coming down is practised from every tilt: from the full stance alone the quad policy did not
-        learn it (docs/decisions.md, "Tilted bipedal starts").  The base height is set afterwards by
-        _lower_onto_feet."""
-        k = len(rows)
-        st = np.tile(self.physics.state[0] * 0.0, (k, 1))
-        if k == 0:
-            return st
-        xy, yaw = self._spawn_xy_yaw(rows)
-        biped = [MODES["hind"], MODES["front"]]
-        pick = self.rng.integers(0, 2, k)
-        f = self.rng.uniform(*self.config.biped_tilt, k)
-        pitch = f * np.array([biped[p].stance_pitch for p in pick])
-        stance = np.array([biped[p].stance_pose for p in pick])
-        pose = (1 - f[:, None]) * self.q_default + f[:, None] * stance
-        pose = pose * self.rng.uniform(0.9, 1.1, (k, 12))
-        st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
-        # a provisional height; _lower_onto_feet sets the real one once the feet are known
-        position, quat = place_on_ground(self.ground, xy[:, 0], xy[:, 1], np.full(k, 0.6),
-                                         quat_yaw_pitch_roll(yaw, pitch, np.zeros(k)))
-        st[:, self.base_qpos[0:3]] = position
-        st[:, self.base_qpos[3:7]] = quat
-        st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
-        return st
-
-    def _lower_onto_feet(self, rows: np.ndarray, clearance: float = 0.02) -> None:
-        """Move the bases of `rows` down (or up) until their lowest foot is `clearance` above the
-        ground, then recompute their sensors."""
-        feet = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)
-        lowest = (feet[:, :, 2] - self.ground(feet[:, :, 0], feet[:, :, 1])).min(axis=1)
-        self.physics.state[rows, self.base_qpos[2]] -= lowest - clearance
-        self.physics.refresh_sensors(rows)
-
-    def _fallen_states(self, rows: np.ndarray) -> np.ndarray:
-        """Lying on a side (roll +-90 deg) or on the back (roll 180 deg), random yaw and joints; with
-        fallen_tilt below 1, rolled only a fraction U(lo, hi) of the way there, so that getting up
-        can be learned from small rolls first (as coming down was: see _tilted_biped_states)."""
-        k = len(rows)
-        st = np.tile(self.physics.state[0] * 0.0, (k, 1))
-        if k == 0:
-            return st
-        xy, yaw = self._spawn_xy_yaw(rows)
-        # drawn only when asked for, so the default starts keep their random stream
-        fraction = self.rng.uniform(*self.config.fallen_tilt, k) if self.config.fallen_tilt != (1.0, 1.0) else 1.0
-        roll = fraction * self.rng.choice([np.pi / 2, -np.pi / 2, np.pi], k) + self.rng.uniform(-0.3, 0.3, k)
-        pitch = self.rng.uniform(-0.3, 0.3, k)
-        pose = self.q_default + self.rng.uniform(-0.5, 0.5, (k, 12))
-        st[:, self.qadr] = np.clip(pose, self.jnt_range[:, 0], self.jnt_range[:, 1])
-        st[:, self.base_qpos[0]] = xy[:, 0]
-        st[:, self.base_qpos[1]] = xy[:, 1]
-        # dropped from 0.5 m: legs in a random pose reach ~0.45 m from the base and must not
-        # start inside the ground (that launches the robot)
-        st[:, self.base_qpos[2]] = self.ground(xy[:, 0], xy[:, 1]) + 0.5
-        st[:, self.base_qpos[3:7]] = quat_yaw_pitch_roll(yaw, pitch, roll)
-        return st
-

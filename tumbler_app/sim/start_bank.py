@@ -1,7 +1,7 @@
 """A bank of recorded physics states to start episodes from.
 
 The quad policy has to take over from the hind and front policies mid-stride.  Static stances
-(even tilted part of the way, see TumblerEnv._tilted_biped_states) are not the states it meets
+(even tilted part of the way, see sim/starts.py tilted_biped) are not the states it meets
 then: a walking bipedal policy leaves it moving joints, a swinging body and a foot in the air,
 and more training on static starts did not close that gap (docs/decisions.md, "Handover start
 bank").  So we record the states of the bipedal policies walking and start a share of the quad
