@@ -14,6 +14,7 @@ from tumbler_app.app.simulation import LiveSimulation
 
 STEPS = 3 * BATCH_STEPS + 7          # not a whole number of batches: close() must flush the rest
 PAIRED = [f"/velocity/{a}" for a in "xyz"] + [f"/com_cop/{a}" for a in "xyz"] + ["/theta", "/handle"]
+TRUNK_POSES = []          # (step, position, quaternion wxyz) of the simulation, as the recording saw it
 
 
 def read_columns(path):
@@ -42,12 +43,17 @@ def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rerun") / "serve.rrd"
     sim = LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
     logger = RerunLogger("file", path)
+    logger.log_model(sim.model, sim.ground)
+    trunk = sim.trunk_id
     for i in range(STEPS):
         if i == 5:
             sim.push([1.0, 0.0], 1.0)
         if i == 12:
             sim.set_mode("quad")
-        logger.log_step(sim.step([0.5, 0.0, 0.0]))
+        pose = sim.data.xpos[trunk].copy(), sim.data.xquat[trunk].copy()
+        report = sim.step([0.5, 0.0, 0.0])
+        TRUNK_POSES.append((report.step, *pose))
+        logger.log_step(report)
     logger.close()
     return path
 
@@ -55,13 +61,12 @@ def recording(tmp_path_factory):
 def test_estimate_and_truth_series_exist_and_are_finite(recording):
     columns = read_columns(recording)
     for quantity in PAIRED:
-        for kind in ("estimate", "truth"):
-            entity = columns[f"{quantity}/{kind}"]
-            values = np.array([v[0] for v in entity["Scalars:scalars"]])
-            assert len(values) == STEPS, (quantity, kind)
-            assert np.isfinite(values).all(), (quantity, kind)
-            assert entity["step"] == list(range(1, STEPS + 1))
-            np.testing.assert_allclose(entity["sim_time"], 0.02 * np.arange(1, STEPS + 1), atol=1e-6)
+        entity = columns[quantity]
+        values = np.array(entity["Scalars:scalars"])          # (steps, 2): estimate, truth
+        assert values.shape == (STEPS, 2), quantity
+        assert np.isfinite(values).all(), quantity
+        assert entity["step"] == list(range(1, STEPS + 1))
+        np.testing.assert_allclose(entity["sim_time"], 0.02 * np.arange(1, STEPS + 1), atol=1e-6)
 
 
 def test_commands_actions_and_joints_are_logged_per_step(recording):
@@ -132,3 +137,45 @@ def test_recording_stops_at_its_size_cap(tmp_path):
     assert any("cap" in str(t) for t in texts)
     with pytest.raises(ValueError, match="cap must be positive"):
         RerunLogger("file", tmp_path / "bad.rrd", max_mb=0)
+
+
+def test_every_body_has_a_pose_at_every_step_and_the_trunk_is_the_simulations(recording):
+    from tumbler_app.robot import build_model
+    model = build_model("plane")
+    columns = read_columns(recording)
+    import mujoco
+    for b in range(1, model.nbody):
+        entity = columns[f"/world/robot/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)}"]
+        assert entity["step"] == list(range(1, STEPS + 1)), b
+        assert len(entity["Transform3D:translation"]) == STEPS
+    trunk = columns["/world/robot/trunk"]
+    for k, (step, position, quat) in enumerate(TRUNK_POSES):
+        assert trunk["step"][k] == step
+        np.testing.assert_allclose(trunk["Transform3D:translation"][k][0], position, atol=1e-6)
+        x, y, z, w = trunk["Transform3D:quaternion"][k][0]
+        np.testing.assert_allclose(np.array([w, x, y, z]) * np.sign(w * quat[0] or 1), quat, atol=1e-6)
+
+
+def test_the_robot_geoms_and_the_ground_are_in_the_recording_once(recording):
+    static = {c.entity_path for c in rrc.RrdReader(recording).store().stream().to_chunks() if c.is_static}
+    assert "/world/terrain" in static and "/world/robot/trunk/trunk_box" in static
+    columns = read_columns(recording)
+    forces = np.array(columns["/world/contact_forces"]["Arrows3D:vectors"][-1])   # 4 feet, the last step
+    assert forces.shape == (4, 3) and forces[:, 2].sum() * 200 > 50             # ~ the robot's weight
+    assert len(columns["/world/pushes"]["Arrows3D:vectors"]) == 1                # the one push
+
+
+def test_the_recording_grows_slowly(tmp_path):
+    """Bytes per simulated second with everything on (scalars, 3D poses, balance, contacts)."""
+    path = tmp_path / "size.rrd"
+    sim = LiveSimulation({"hind": hold_pose_policy}, "hind", "plane")
+    logger = RerunLogger("file", path)
+    logger.log_model(sim.model, sim.ground)
+    logger.rec.flush()
+    static = path.stat().st_size
+    steps = 10 * BATCH_STEPS
+    for _ in range(steps):
+        logger.log_step(sim.step([0.3, 0.0, 0.0]))
+    logger.close()
+    rate = (path.stat().st_size - static) / (steps * 0.02)
+    assert rate < 110e3, f"{rate / 1e3:.0f} KB/s"

@@ -145,6 +145,8 @@ class Truth:
     trunk_contact: bool         # trunk or hip touches the ground
     limb_contact: bool          # thigh or calf touches the ground
     feet_contact: np.ndarray    # (4,) bool
+    feet_pos: np.ndarray        # (4, 3) world, where each foot's ground force acts
+    feet_force: np.ndarray      # (4,) summed ground normal force per foot (N)
 
     @property
     def upright(self) -> bool:
@@ -214,7 +216,7 @@ class TruthProbe:
             body_velocity=rot.T @ v_world, com=com, cop=b["cop"][0], com_cop_base=b["c_base"][0],
             com_cop_world=b["c_world"][0], theta=float(b["theta"][0]), handle=float(b["handle"][0]),
             up_cos=float(up_alignment(rot[None], get_mode(mode))[0]), trunk_contact=trunk, limb_contact=limb,
-            feet_contact=b["feet_contact"][0])
+            feet_contact=b["feet_contact"][0], feet_pos=pts, feet_force=forces)
 
 
 _PROBES: dict = {}

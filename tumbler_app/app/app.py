@@ -190,6 +190,7 @@ class TumblerApp:
             return False
         self._model_version = self.sim.model_version
         self.scene.rebuild(self.sim.model)
+        self.rerun.log_model(self.sim.model, self.sim.ground)
         self.scene.set_see_through(self._see_through)
         self.readouts.clear_history()
         self.clock.restart()   # a rebuild takes a while; do not race to catch up afterwards

@@ -1,21 +1,28 @@
 """Rerun recording of the live run: every control step on a `step` sequence and a `sim_time`
 timeline, with a blueprint that plots each estimate over its truth.
 
-Entities (all base frame, SI units):
-  velocity/{x,y,z}/{estimate,truth}   body velocity (m/s)
-  com_cop/{x,y,z}/{estimate,truth}    CoM - CoP vector (m)
-  theta/{estimate,truth}              VHIP angle (rad)
-  handle/{estimate,truth}             cart-table handle |c_xy| (m)
+Entities (all base frame, SI units); each pair is one entity with two series, estimate then truth,
+so a step costs one row per entity (every row carries a row id and both timelines):
+  velocity/{x,y,z}                    body velocity (m/s)
+  com_cop/{x,y,z}                     CoM - CoP vector (m)
+  theta                               VHIP angle (rad)
+  handle                              cart-table handle |c_xy| (m)
   command                             vx, vy (m/s), yaw rate (rad/s)
   action, joint_pos                   12 values each, in names.JOINTS order
   upright                             1 upright, 0 not
   events                              pushes, mode switches, falls, recoveries, resets (text log)
+  world/robot/<body>                  every body's pose at each step; its geoms below it, static
+  world/terrain                       the ground, static (re-logged when the terrain changes)
+  world/balance                       CoM and CoP points; world/com_cop: true and estimated arrows
+  world/contact_forces                ground force arrows at the feet (1 m per 200 N)
+  world/pushes                        an arrow at the trunk for each push, at its time
 """
 from __future__ import annotations
 
 import logging
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -28,8 +35,9 @@ log = logging.getLogger(__name__)
 ESTIMATE_RGB, TRUTH_RGB = (255, 140, 0), (30, 120, 255)
 AXES = "xyz"
 TARGETS = ("file", "serve", "off")
-BATCH_STEPS = 10           # 0.2 s of steps per send: a live viewer lags by at most that
+BATCH_STEPS = 50           # 1 s of steps per send: a live viewer lags by at most that
 SIZE_CHECK_BATCHES = 50    # look at the .rrd size every 10 s of simulation
+PAIRED = [f"velocity/{a}" for a in AXES] + [f"com_cop/{a}" for a in AXES] + ["theta", "handle"]
 EVENT_LEVELS = {"fall": "WARN", "unstable": "ERROR", "push": "INFO", "mode": "INFO"}
 
 
@@ -39,6 +47,7 @@ def blueprint() -> rrb.Blueprint:
         return rrb.TimeSeriesView(origin=origin, name=name)
 
     return rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial3DView(origin="world", name="robot"),
         rrb.Vertical(*[pair(f"velocity/{a}", f"body velocity {a} (m/s)") for a in AXES], name="velocity"),
         rrb.Vertical(*[pair(f"com_cop/{a}", f"CoM-CoP {a} (m)") for a in AXES], name="CoM-CoP"),
         rrb.Vertical(pair("theta", "VHIP angle theta (rad)"), pair("handle", "handle length (m)"),
@@ -67,6 +76,7 @@ class RerunLogger:
         self.viewer_url: str | None = None
         self.rec: rr.RecordingStream | None = None
         self._pending: list[StepReport] = []
+        self._bodies: list[str] = []
         if target == "off":
             return
         self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
@@ -85,16 +95,35 @@ class RerunLogger:
 
     def _log_styles(self) -> None:
         rec = self.rec
-        for group in ("velocity", "com_cop"):
-            for a in AXES:
-                rec.log(f"{group}/{a}/estimate", rr.SeriesLines(colors=ESTIMATE_RGB, names="estimate"), static=True)
-                rec.log(f"{group}/{a}/truth", rr.SeriesLines(colors=TRUTH_RGB, names="truth"), static=True)
-        for group in ("theta", "handle"):
-            rec.log(f"{group}/estimate", rr.SeriesLines(colors=ESTIMATE_RGB, names="estimate"), static=True)
-            rec.log(f"{group}/truth", rr.SeriesLines(colors=TRUTH_RGB, names="truth"), static=True)
+        pair = rr.SeriesLines(colors=[ESTIMATE_RGB, TRUTH_RGB], names=["estimate", "truth"])
+        for path in PAIRED:
+            rec.log(path, pair, static=True)
         rec.log("command", rr.SeriesLines(names=["vx", "vy", "yaw rate"]), static=True)
         rec.log("action", rr.SeriesLines(names=list(names.JOINTS)), static=True)
         rec.log("joint_pos", rr.SeriesLines(names=list(names.JOINTS)), static=True)
+
+    def log_model(self, model: mujoco.MjModel, ground=None) -> None:
+        """The robot's geoms under their bodies and the ground, static: logged once per model (a
+        terrain change builds a new one), so each step only adds the body poses."""
+        if self.rec is None:
+            return
+        rec = self.rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._bodies = []
+        for b in range(1, model.nbody):
+            self._bodies.append(f"world/robot/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or b}")
+        for g in range(model.ngeom):
+            body = model.geom_bodyid[g]
+            if body == 0:
+                continue
+            path = f"{self._bodies[body - 1]}/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or g}"
+            shape = _primitive(model, g)
+            if shape is None:
+                continue
+            w, x, y, z = model.geom_quat[g]
+            rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=[x, y, z, w]), static=True)
+            rec.log(path, shape, static=True)
+        rec.log("world/terrain", _terrain_mesh(ground), static=True)
 
     def log_step(self, r: StepReport) -> None:
         """Queue one control step; steps go out in columns of BATCH_STEPS (one call per entity
@@ -126,18 +155,40 @@ class RerunLogger:
             self.rec.send_columns(path, indexes=times, columns=column)
 
         for i, a in enumerate(AXES):
-            send(f"velocity/{a}/estimate", [r.velocity_estimate[i] for r in steps])
-            send(f"velocity/{a}/truth", [r.velocity_true[i] for r in steps])
-            send(f"com_cop/{a}/estimate", [r.com_cop_estimate[i] for r in steps])
-            send(f"com_cop/{a}/truth", [r.com_cop_true[i] for r in steps])
-        send("theta/estimate", [r.theta_estimate for r in steps])
-        send("theta/truth", [r.theta_true for r in steps])
-        send("handle/estimate", [r.handle_estimate for r in steps])
-        send("handle/truth", [r.handle_true for r in steps])
+            send(f"velocity/{a}", [(r.velocity_estimate[i], r.velocity_true[i]) for r in steps])
+            send(f"com_cop/{a}", [(r.com_cop_estimate[i], r.com_cop_true[i]) for r in steps])
+        send("theta", [(r.theta_estimate, r.theta_true) for r in steps])
+        send("handle", [(r.handle_estimate, r.handle_true) for r in steps])
         send("command", [r.command for r in steps])
         send("action", [r.action for r in steps])
         send("joint_pos", [r.joint_pos for r in steps])
         send("upright", [float(r.upright) for r in steps])
+        self._send_world(steps, times)
+
+    def _send_world(self, steps: list, times: list) -> None:
+        """Body poses, balance points and arrows and foot forces of a batch, one chunk per entity."""
+        rec, k = self.rec, len(steps)
+        if len(self._bodies) == len(steps[0].body_pos):
+            pos = np.stack([r.body_pos for r in steps]).astype(np.float32)           # (k, nb, 3)
+            quat = np.stack([r.body_quat for r in steps])[:, :, [1, 2, 3, 0]].astype(np.float32)
+            for i, path in enumerate(self._bodies):
+                rec.send_columns(path, indexes=times,
+                                 columns=rr.Transform3D.columns(translation=pos[:, i], quaternion=quat[:, i]))
+        markers = [r.markers for r in steps]
+        points = np.stack([[m.com, m.cop] for m in markers]).astype(np.float32)       # (k, 2, 3)
+        rec.send_columns("world/balance", indexes=times,
+                         columns=rr.Points3D.columns(positions=points.reshape(-1, 3)).partition([2] * k))
+        origins = np.repeat(points[:, 1:2], 2, axis=1)
+        vectors = np.stack([[m.com_cop_true, np.nan_to_num(m.com_cop_estimate)] for m in markers]).astype(np.float32)
+        rec.send_columns("world/com_cop", indexes=times,
+                         columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3),
+                                                     vectors=vectors.reshape(-1, 3)).partition([2] * k))
+        feet = np.stack([r.feet_pos for r in steps]).astype(np.float32)
+        force = np.zeros_like(feet)
+        force[:, :, 2] = np.stack([r.feet_force for r in steps]) / 200.0
+        rec.send_columns("world/contact_forces", indexes=times,
+                         columns=rr.Arrows3D.columns(origins=feet.reshape(-1, 3),
+                                                     vectors=force.reshape(-1, 3)).partition([4] * k))
 
     def _over_cap(self) -> bool:
         if self.max_bytes is None:
@@ -162,6 +213,10 @@ class RerunLogger:
         self.rec.set_time("step", sequence=e.step)
         self.rec.set_time("sim_time", duration=e.sim_time)
         self.rec.log("events", rr.TextLog(f"[{e.kind}] {e.text}", level=EVENT_LEVELS.get(e.kind, "INFO")))
+        if e.kind == "push" and "at" in e.data:
+            kick = np.array([*e.data["velocity_after"], 0.0]) - np.array([*e.data["velocity_before"], 0.0])
+            self.rec.log("world/pushes", rr.Arrows3D(origins=[np.asarray(e.data["at"]) - 0.5 * kick],
+                                                     vectors=[0.5 * kick], colors=[(220, 30, 30)]))
 
     def close(self) -> None:
         if self.rec is not None:
@@ -169,3 +224,35 @@ class RerunLogger:
             self.rec.flush()
             self.rec.disconnect()
             self.rec = None
+
+
+def _primitive(model: mujoco.MjModel, g: int):
+    """A Rerun primitive for a geom, in the geom's own frame (None for kinds not drawn)."""
+    kind, size = model.geom_type[g], model.geom_size[g]
+    rgba = (np.asarray(model.geom_rgba[g]) * 255).astype(np.uint8)
+    G = mujoco.mjtGeom
+    if kind == G.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=[rgba])
+    if kind == G.mjGEOM_SPHERE:
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[rgba])
+    if kind in (G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER):
+        # Rerun's capsules run along +z from the origin: shift by half the length
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
+                             colors=[rgba])
+    if kind == G.mjGEOM_ELLIPSOID:
+        return rr.Ellipsoids3D(half_sizes=[size], colors=[rgba])
+    return None
+
+
+def _terrain_mesh(ground, half: float = 12.0, step: float = 0.2) -> rr.Mesh3D:
+    """The ground as a mesh sampled every 20 cm from GroundHeight (a flat square without one)."""
+    x = np.arange(-half, half + 1e-9, step)
+    gx, gy = np.meshgrid(x, x)
+    gz = np.zeros_like(gx) if ground is None else ground(gx, gy)
+    vertices = np.stack([gx, gy, gz], axis=-1).reshape(-1, 3).astype(np.float32)
+    n = len(x)
+    i = np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]
+    a, b, c, d = i.ravel(), i.ravel() + 1, i.ravel() + n, i.ravel() + n + 1
+    triangles = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)]).astype(np.uint32)
+    return rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles,
+                     vertex_colors=np.tile(np.array([[140, 153, 140]], np.uint8), (len(vertices), 1)))

@@ -65,6 +65,10 @@ class StepReport:
     controller_command: np.ndarray  # (3) the command as read back from the policy's observation
     action: np.ndarray              # (12)
     joint_pos: np.ndarray           # (12) rad
+    body_pos: np.ndarray            # (nbody - 1, 3) world position of every robot body
+    body_quat: np.ndarray           # (nbody - 1, 4) world orientation, wxyz
+    feet_pos: np.ndarray            # (4, 3) world, where each foot's ground force acts
+    feet_force: np.ndarray          # (4,) ground normal force per foot (N)
     velocity_estimate: np.ndarray   # (3) base frame, m/s
     velocity_true: np.ndarray       # (3) base frame, m/s
     com_cop_estimate: np.ndarray    # (3) base frame, m
@@ -183,7 +187,8 @@ class LiveSimulation:
         after = self.data.qvel[:2].copy()
         self._emit("push", f"push {magnitude:.1f} m/s towards ({world[0]:+.2f}, {world[1]:+.2f})",
                    direction_world=world.tolist(), magnitude=magnitude,
-                   velocity_before=before.tolist(), velocity_after=after.tolist())
+                   velocity_before=before.tolist(), velocity_after=after.tolist(),
+                   at=self.data.xpos[self.trunk_id].tolist())
 
     # --- one control step -----------------------------------------------------------------
     def step(self, command) -> StepReport:
@@ -194,6 +199,7 @@ class LiveSimulation:
         out = self.controller.step(d, command)
         rot = self.base_rotation()
         joint_pos = d.qpos[self.index.qpos_adr].copy()
+        poses = d.xpos[1:].copy(), d.xquat[1:].copy()      # the pose the controller observed
         mujoco.mj_step(m, d, self.controller.substeps)
         self.step_count += 1
         self.sim_time += CONTROL_DT
@@ -203,7 +209,7 @@ class LiveSimulation:
         if self._unstable():
             self._emit("unstable", "simulation went unstable (NaN or huge velocity): robot reset")
             self.reset("unstable")
-        return self._report(command, out, truth, rot, joint_pos)
+        return self._report(command, out, truth, rot, joint_pos, poses)
 
     # --- internals ------------------------------------------------------------------------
     def _build(self, terrain: str) -> None:
@@ -293,7 +299,7 @@ class LiveSimulation:
         events, self._events = self._events, []
         return events
 
-    def _report(self, command, out, truth, rot, joint_pos) -> StepReport:
+    def _report(self, command, out, truth, rot, joint_pos, poses) -> StepReport:
         v_est = np.asarray(out.estimate_velocity, dtype=float)
         c_est = np.asarray(out.estimate_com_cop, dtype=float)
         c_est_world = rot @ c_est
@@ -306,7 +312,8 @@ class LiveSimulation:
         return StepReport(
             step=self.step_count, sim_time=self.sim_time, mode=self.mode, command=command,
             controller_command=newest[6:9] / COMMAND_SCALE, action=np.asarray(out.action, float).copy(),
-            joint_pos=joint_pos, velocity_estimate=v_est, velocity_true=np.asarray(truth.body_velocity, float),
+            joint_pos=joint_pos, body_pos=poses[0], body_quat=poses[1], feet_pos=np.asarray(truth.feet_pos, float),
+            feet_force=np.asarray(truth.feet_force, float), velocity_estimate=v_est, velocity_true=np.asarray(truth.body_velocity, float),
             com_cop_estimate=c_est, com_cop_true=np.asarray(truth.com_cop_base, float),
             theta_estimate=float(balance.vhip_angle(c_est_world)), theta_true=float(truth.theta),
             handle_estimate=float(balance.cart_table_handle(c_est_world)), handle_true=float(truth.handle),
