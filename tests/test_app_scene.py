@@ -37,8 +37,9 @@ def test_heightfield_mesh_matches_mujoco_heights():
     assert vertices[:, 2].min() >= -1e-6 and vertices[:, 2].max() <= top + 1e-6
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def server():
+    """A fresh server per test: the scene checks below read every node under /world/ground."""
     import viser
 
     s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -46,9 +47,16 @@ def server():
     s.stop()
 
 
+def _ground_nodes(server) -> dict:
+    """The nodes under /world/ground, by name (viser 1.1.1 keeps every live node in the scene API's
+    name table; removing a group removes its descendants from it)."""
+    return {name.rsplit("/", 1)[1]: handle for name, handle in server.scene._handle_from_node_name.items()
+            if name.startswith("/world/ground/")}
+
+
 @pytest.mark.parametrize("terrain", TERRAINS)
 def test_scene_builds_and_poses_on_every_terrain(server, terrain):
-    from tumbler_app.app.scene import BalanceMarkers, RobotScene
+    from tumbler_app.app.scene import VELOCITY_ARROW_SECONDS, BalanceMarkers, RobotScene
 
     model = build_model(terrain)
     data = mujoco.MjData(model)
@@ -56,14 +64,58 @@ def test_scene_builds_and_poses_on_every_terrain(server, terrain):
     data.qpos[index.qpos_adr] = names.DEFAULT_POSE
     data.ctrl[index.actuator_ids] = names.DEFAULT_POSE
     scene = RobotScene(server, model)
+    # the ground: a grid on the flat terrains (sandy on soft ground), the heightfield elsewhere
+    ground = _ground_nodes(server)
+    if model.nhfield:
+        assert set(ground) == {"hfield0"}
+        assert len(ground["hfield0"].vertices) == model.hfield_nrow[0] * model.hfield_ncol[0]
+    else:
+        assert set(ground) == {"plane0"}
+        assert tuple(ground["plane0"].plane_color) == ((196, 170, 120) if terrain == "soft" else
+                                                        tuple(int(c * 255) for c in model.geom_rgba[0][:3]))
+        np.testing.assert_allclose(ground["plane0"].wxyz, model.geom_quat[0])   # tilted with the slope
     mujoco.mj_step(model, data, 20)
     com = data.subtree_com[1].copy()
     nan = np.full(3, np.nan)
+    cop, true, estimate, velocity = com - [0, 0, 0.3], np.array([0, 0, 0.3]), np.array([0.01, 0, 0.3]), \
+        np.array([0.2, -0.1, 0.0])
     with server.atomic():
-        scene.update(data, BalanceMarkers(True, com, com - [0, 0, 0.3], [0, 0, 0.3], [0.01, 0, 0.3],
-                                          np.zeros(3), np.zeros(3)))
-        scene.update(data, BalanceMarkers(True, com, com - [0, 0, 0.3], [0, 0, 0.3], nan, np.zeros(3), nan))
-        scene.update(data, BalanceMarkers(False, com, nan, nan, nan, nan, nan))   # airborne: markers hide
-        scene.center_on(data.xpos[1][:2], 0.0)
+        scene.update(data, BalanceMarkers(True, com, cop, true, estimate, velocity, velocity * 2))
+    # every body posed from MjData
+    assert len(scene._body_frames) == model.nbody - 1
+    for body, frame in scene._body_frames.items():
+        np.testing.assert_allclose(frame.position, data.xpos[body], atol=1e-12)
+        np.testing.assert_allclose(frame.wxyz, data.xquat[body], atol=1e-12)
+    # all markers shown: CoP disc, truth and estimate arrows from the CoP, velocity arrows from the CoM
+    assert scene._com.visible and scene._cop.visible and scene._com_estimate.visible
+    np.testing.assert_allclose(scene._com.position, com)
+    np.testing.assert_allclose(scene._cop.position, cop)
+    np.testing.assert_allclose(scene._com_estimate.position, cop + estimate)
+    np.testing.assert_allclose(scene._com_cop_arrows.points, [[cop, cop + true], [cop, cop + estimate]], atol=1e-6)
+    s = VELOCITY_ARROW_SECONDS
+    np.testing.assert_allclose(scene._velocity_arrows.points,
+                               [[com, com + s * velocity], [com, com + 2 * s * velocity]], atol=1e-6)
+    # no estimator: the truth arrows alone, no estimate marker
+    with server.atomic():
+        scene.update(data, BalanceMarkers(True, com, cop, true, nan, velocity, nan))
+    assert not scene._com_estimate.visible and scene._cop.visible
+    np.testing.assert_allclose(scene._com_cop_arrows.points, [[cop, cop + true]], atol=1e-6)
+    np.testing.assert_allclose(scene._velocity_arrows.points, [[com, com + s * velocity]], atol=1e-6)
+    # airborne (no CoP) and no velocity: only the CoM stays
+    with server.atomic():
+        scene.update(data, BalanceMarkers(False, com, nan, nan, nan, nan, nan))
+    assert scene._com.visible
+    assert not (scene._cop.visible or scene._com_cop_arrows.visible or scene._com_estimate.visible
+                or scene._velocity_arrows.visible)
+    # the world shifts so the robot stays at the origin (ground height, not the trunk's)
+    scene.center_on(data.xpos[1][:2], 0.05)
+    np.testing.assert_allclose(scene._world.position, [-data.xpos[1][0], -data.xpos[1][1], -0.05])
+    # see-through bodies at 0.55 of their opacity; opaque again when switched off
+    opaque = [(h, base) for h, base in scene._meshes if base >= 1.0]
+    assert opaque and all(h.opacity == pytest.approx(0.55 * base) for h, base in opaque)
     scene.set_see_through(False)
+    assert all(h.opacity is None for h, _ in opaque)
+    # a terrain change swaps the ground and keeps one frame per body
     scene.rebuild(build_model("plane"))
+    assert set(_ground_nodes(server)) == {"plane0"}
+    assert len(scene._body_frames) == model.nbody - 1

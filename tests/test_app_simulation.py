@@ -162,6 +162,7 @@ def test_a_new_request_or_a_reset_settles_a_switch_on_its_way():
     assert sim.mode == "front" and sim.pending_mode is None
 
 
+@pytest.mark.artifacts
 @pytest.mark.skipif(not all((CHECKPOINTS / f"{m}.pt").is_file() for m in ("hind", "front", "quad")),
                     reason="needs the shipped hind, front and quad policies")
 @pytest.mark.parametrize("start, target", [("hind", "front"), ("front", "hind")])
@@ -182,6 +183,7 @@ def test_the_shipped_robot_rears_up_the_other_way_without_a_fall(start, target):
     assert "reset" not in kinds and "fall" not in kinds and report.upright and not report.fallen
 
 
+@pytest.mark.artifacts
 @pytest.mark.parametrize("mode", ["front"])
 def test_a_fallen_bipedal_robot_is_got_up_by_the_quad_policy_and_rears_up_again(mode):
     """The shipped front policy cannot get up by itself: lying, it hands over to quad.pt, which

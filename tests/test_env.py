@@ -33,6 +33,37 @@ def test_observation_groups_and_fresh_tensors():
     np.testing.assert_allclose(o3["history"][fresh, -45:], o3["policy"][fresh])
 
 
+def test_observation_noise_goes_into_the_policy_observation_only():
+    """With noise the policy group is the clean observation plus bounded uniform noise on angular
+    velocity, gravity, joint positions and velocities (commands and last actions exact); the critic's
+    first 45 columns and the estimator target are exact functions of the measured state.  Without
+    noise the policy group is the clean observation."""
+    from tumbler_app.sim import observations as ob
+    noisy_cols = [(slice(0, 3), ob.NOISE["ang_vel"] * ob.ANG_VEL_SCALE), (slice(3, 6), ob.NOISE["gravity"]),
+                  (slice(9, 21), ob.NOISE["dof_pos"]), (slice(21, 33), ob.NOISE["dof_vel"] * ob.DOF_VEL_SCALE)]
+    for noise in (True, False):
+        env = make(mode="quad", reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False, noise=noise)
+        gen = torch.Generator().manual_seed(0)
+        for _ in range(5):
+            obs, *_ = env.step(0.3 * torch.randn(16, 12, generator=gen))
+        q = env.measure()
+        clean = ob.build_observation(q["w_local"], q["gravity_body"], env.commands, q["q"], q["qd"], env.actions,
+                                     env.q_default)
+        np.testing.assert_allclose(obs["critic"][:, :ob.OBS_DIM].numpy(), clean, rtol=1e-6, atol=1e-6)
+        target = np.concatenate([q["v_local"], q["c_base"]], axis=1).astype(np.float32)
+        np.testing.assert_allclose(obs["estimator_target"].numpy(), target, rtol=1e-6, atol=1e-7)
+        diff = obs["policy"].numpy() - clean
+        if not noise:
+            np.testing.assert_allclose(obs["policy"].numpy(), clean, rtol=1e-6, atol=1e-6)
+            continue
+        for cols, amplitude in noisy_cols:
+            assert (np.abs(diff[:, cols]) > 1e-7).mean() > 0.95, cols       # noisy nearly everywhere
+            assert np.abs(diff[:, cols]).max() <= amplitude * 1.001 + 1e-6, cols
+            assert np.abs(diff[:, cols]).max() > 0.5 * amplitude, cols      # and at its full width
+        np.testing.assert_allclose(diff[:, 6:9], 0.0, atol=1e-6)           # commands
+        np.testing.assert_allclose(diff[:, 33:45], 0.0, atol=1e-6)         # last actions
+
+
 @pytest.mark.parametrize("mode", ["quad", "hind", "front"])
 @pytest.mark.parametrize("terrain", ["plane", "slope", "uneven4", "uneven8", "soft"])
 def test_random_rollout_every_mode_and_terrain_is_clean(mode, terrain):
@@ -42,8 +73,9 @@ def test_random_rollout_every_mode_and_terrain_is_clean(mode, terrain):
         obs, rew, done, extras = env.step(torch.randn(8, 12, generator=gen))
         for v in obs.values():
             assert torch.isfinite(v).all()
-        # clipped at 0, less at most one full roll onto the back of righting shaping
-        assert torch.isfinite(rew).all() and (rew >= -env.scales.get("righting", 0.0)).all()
+        assert torch.isfinite(rew).all()
+        # fresh random actions every step: the smoothness term charges for them
+        assert extras["log"]["/reward/action_rate"] < 0
     assert env.physics.warnings() == 0       # no MuJoCo warnings
     assert env.unstable_resets == 0
 
@@ -68,11 +100,56 @@ def test_hind_stance_reset_is_nose_up():
 
 def test_fallen_resets_lie_on_side_or_back_and_are_not_terminated_at_once():
     env = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False)
+    # roll +-90 deg (a side) or 180 deg (the back), each +-0.3 rad, pitch within +-0.3 rad: body z .
+    # world z = cos(roll) cos(pitch) is within sin 0.3 of 0 on a side and below -cos^2 0.3 on the back
+    up = env._measure()["rot"][:, 2, 2]
+    side, back = np.abs(up) <= np.sin(0.3) + 1e-9, up <= -np.cos(0.3) ** 2 + 1e-9
+    assert (side | back).all() and side.any() and back.any()
     for _ in range(30):
         _, _, done, _ = env.step(torch.zeros(16, 12))
         assert not done.any()                 # grace period for getting up
+
+
+def test_a_robot_laid_on_its_back_is_spared_for_the_grace_period_then_terminated():
+    """Fallen starts with a 1 s grace: robots put on their backs (trunk on the ground, legs up) lie
+    there for 49 steps without an episode end, and all of them end on step 50."""
+    env = make(mode="hind", reset_shares=(0.0, 0.0, 1.0), pushes=False, randomize=False, noise=False,
+               fallen_grace_s=1.0)
+    st = env.physics.state
+    st[:, env.base_qpos[3:7]] = [0.0, 1.0, 0.0, 0.0]      # rolled 180 deg about the body x axis
+    st[:, env.base_qpos[2]] = 0.12
+    st[:, env.qadr] = env.q_default
+    st[:, env.physics.qvel] = 0.0
+    for _ in range(49):
+        _, _, done, _ = env.step(torch.zeros(16, 12))
+        assert not done.any()
     q = env._measure()
-    assert (np.abs(q["rot"][:, 2, 2]) < 0.8).all() or (q["rot"][:, 2, 2] < 0).any()
+    assert (q["rot"][:, 2, 2] < -0.95).all() and q["trunk_contact"].all()   # still on the back
+    _, _, done, ex = env.step(torch.zeros(16, 12))
+    assert done.all() and not ex["time_outs"].any()
+
+
+def test_reward_is_positive_standing_and_clipped_to_zero_on_the_back():
+    """On four feet at rest with a zero command the tracking and orientation terms are near 1, so the
+    reward is close to (w_lin + w_ang + w_orientation) * dt and never above it (every other term is a
+    penalty here); laid on their backs the same robots earn exactly 0: orientation ((1 + cos) / 2)^2
+    and the tracking it gates vanish, and the penalties are clipped."""
+    from tumbler_app.sim.timing import CONTROL_DT
+    env = make(mode="quad", reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False, noise=False,
+               terminate_on_contact=False, terminate_on_limb_contact=False)
+    env.set_commands(np.arange(16), np.zeros((16, 3)))
+    for _ in range(50):
+        _, rew, _, _ = env.step(torch.zeros(16, 12))
+    w = env.scales
+    most = (w["tracking_lin_vel"] + w["tracking_ang_vel"] + w["orientation"]) * CONTROL_DT
+    assert (rew > 0.8 * most).all() and (rew <= most + 1e-7).all()
+    st = env.physics.state
+    st[:, env.base_qpos[3:7]] = [0.0, 1.0, 0.0, 0.0]
+    st[:, env.base_qpos[2]] = 0.12
+    st[:, env.physics.qvel] = 0.0
+    for _ in range(10):
+        _, rew, done, _ = env.step(torch.zeros(16, 12))
+    assert not done.any() and (rew == 0.0).all()
 
 
 def test_righting_pays_the_change_of_roll_potential_from_the_fallen_pose():
@@ -226,7 +303,9 @@ def test_lifted_foot_down_after_standing_ends_a_bipedal_episode():
         env = make(mode="hind", reset_shares=(0.0, 1.0, 0.0), pushes=False, randomize=False, noise=False,
                    terminate_on_lifted_contact=flag)
         env.step(torch.zeros(16, 12))
-        assert env.has_stood.all() == flag or not flag
+        # with the rule on every robot has stood in the hind stance after one step; with it off
+        # standing is not tracked at all
+        assert bool(env.has_stood.all()) is flag and bool(env.has_stood.any()) is flag
         # lay every robot flat on four legs: the front feet touch down
         env.physics.state[:, env.base_qpos[3:7]] = [1.0, 0.0, 0.0, 0.0]
         env.physics.state[:, env.base_qpos[2]] = 0.32

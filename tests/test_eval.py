@@ -25,6 +25,7 @@ def run_paper(tmp_path, checkpoint, name) -> dict:
 
 
 @pytest.mark.skipif(not SHIPPED_QUAD.is_file(), reason="no shipped quad policy")
+@pytest.mark.artifacts
 def test_paper_suite_tells_a_trained_walker_from_random_weights(tmp_path):
     trained = run_paper(tmp_path, SHIPPED_QUAD, "trained")
     untrained = run_paper(tmp_path, write_untrained_checkpoint(tmp_path, "quad"), "untrained")
@@ -38,6 +39,7 @@ def test_paper_suite_tells_a_trained_walker_from_random_weights(tmp_path):
 
 
 @pytest.mark.skipif(not SHIPPED_QUAD.is_file(), reason="no shipped quad policy")
+@pytest.mark.artifacts
 def test_come_down_suite_tells_the_shipped_quad_policy_from_random_weights():
     """From half-way-up bipedal stances the shipped quad policy lands on four feet (measured 1.00
     on front and hind at tilt 0.6 with 100 agents); a random network falls onto its hips."""
@@ -67,12 +69,39 @@ def test_ablation_suite_writes_each_files_own_card(tmp_path):
     assert rc == 0
     result = json.loads((tmp_path / "results" / "ablation_quad.json").read_text())
     summary = result["variants"]["tumbler"]["uneven4"]
-    assert summary["seeds"] == 2 and 0.0 <= summary["mean"] <= 1.0
+    # the seeds' figures are the mean and population std of the two files' rates, each a count of 4 agents
+    a, b = (result["variants"]["tumbler"]["files"][str(folder / f"{n}.pt")]["uneven4"]["success"]
+            for n in ("tumbler_s1", "tumbler_s2"))
+    assert a * 4 == round(a * 4) and b * 4 == round(b * 4)
+    assert summary["seeds"] == 2 and summary["mean"] == pytest.approx((a + b) / 2)
+    assert summary["std"] == pytest.approx(abs(a - b) / 2)
     for name in ("tumbler_s1", "tumbler_s2"):
         card = json.loads((folder / f"{name}.json").read_text())
         own = card["eval"]["ablation"]["success_at_last_step"]["uneven4"]["success"]
         assert own == result["variants"]["tumbler"]["files"][str(folder / f"{name}.pt")]["uneven4"]["success"]
         assert card["untrained"] is True           # the rest of the card is kept
+
+
+def test_ablation_defaults_point_at_the_350_iteration_set():
+    """`tumbler ablations` ships to, and `tumbler eval --suite ablation` reads, checkpoints/ablation-350:
+    every variant for seeds 1-3, each card saying 350 iterations and its own ablation."""
+    import argparse
+
+    from tumbler_app.eval.cli import add_eval_args
+    from tumbler_app.learn.ablations import VARIANTS, add_ablations_args
+    parser = argparse.ArgumentParser()
+    add_eval_args(parser)
+    evaluated = parser.parse_args(["--suite", "ablation"]).ablation_dir
+    parser = argparse.ArgumentParser()
+    add_ablations_args(parser)
+    trained = parser.parse_args([])
+    assert evaluated == trained.dest == "checkpoints/ablation-350" and trained.iterations == 350
+    folder = SHIPPED_QUAD.parents[1] / evaluated
+    for variant, ablation in VARIANTS.items():
+        for seed in trained.seeds:
+            card = json.loads((folder / f"{variant}_s{seed}.json").read_text())
+            assert (folder / f"{variant}_s{seed}.pt").is_file()
+            assert card["iterations"] == 350 and card["ablation"] == ablation, card["checkpoint"]
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -139,6 +168,7 @@ SHIPPED_HIND = Path(__file__).resolve().parents[1] / "checkpoints" / "hind.pt"
 
 
 @pytest.mark.skipif(not SHIPPED_HIND.is_file(), reason="no shipped hind policy")
+@pytest.mark.artifacts
 def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
     """--roll F starts the robot rolled only a fraction F of the way onto a side or the back: the
     body's up axis stays near vertical at 0.2 and points sideways or down at 1."""
@@ -155,7 +185,12 @@ def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
                      "--agents", "30", "--roll", roll, "--out", str(tmp_path), "--json", str(out)]) == 0
         result = json.loads(out.read_text())
         assert result["roll"] == float(roll) and "after_kicks" not in result
-        assert 0.0 <= result["recovered_rate"] <= 1.0
+        # measured 0.97 at 0.2 and 1.00 at 1 (30 agents, seed 0)
+        assert result["recovered_rate"] >= 0.8, result
+    # holding the default pose never rears up onto the hind legs, however little it was rolled
+    from conftest import hold_pose_policy
+    from tumbler_app.eval.survival import recovery
+    assert recovery(hold_pose_policy, "hind", agents=30, roll=0.2)["recovered_rate"] == 0.0
     for bad in (["--roll", "1.5"], ["--roll", "0"], ["--roll", "0.5", "--update-card"]):
         assert main(["eval", "--suite", "recovery", "--mode", "hind", "--checkpoint", str(SHIPPED_HIND),
                      "--out", str(tmp_path), *bad]) != 0
@@ -164,6 +199,7 @@ def test_recovery_roll_option_starts_part_of_the_way_over(tmp_path):
 
 @pytest.mark.skipif(not all((SHIPPED_QUAD.parent / f"{m}.pt").is_file() for m in ("hind", "front")),
                     reason="needs the shipped hind, front and quad policies")
+@pytest.mark.artifacts
 def test_transitions_suite_switches_the_shipped_policies(tmp_path):
     out = tmp_path / "transitions.json"
     assert main(["eval", "--suite", "transitions", "--mode", "quad", "--checkpoints", str(SHIPPED_QUAD.parent),

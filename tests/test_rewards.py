@@ -5,8 +5,7 @@ import pytest
 from tumbler_app import rewards as R
 
 
-def inputs(**kw):
-    b = 2
+def inputs(b=2, **kw):
     base = dict(mode="hind", command=np.zeros((b, 3)), vel_heading=np.zeros((b, 3)), yaw_rate=np.zeros(b),
                 vel_up=np.zeros(b), ang_vel_tilt=np.zeros((b, 2)), action=np.zeros((b, 12)),
                 prev_action=np.zeros((b, 12)), q_dev=np.zeros((b, 12)), up_cos=np.ones(b),
@@ -61,10 +60,107 @@ def test_quad_has_no_lifting_terms_and_ablations_drop_groups():
 
 
 def test_total_is_scaled_by_dt_and_clipped_at_zero():
-    s = inputs(collisions=np.array([100.0, 0.0]))
-    total, parts = R.total_reward(s, R.SCALES["hind"], 0.02)
-    assert total[0] == 0.0 and total[1] > 0
-    assert set(parts) == set(R.SCALES["hind"])
+    """A two-term table worked out by hand: orientation 3.0 x 1 (upright), collision -1.0 x
+    contacts; the total is (3 - contacts) * dt, clipped at 0, and each logged part is the batch
+    mean of w * term * dt (before the clip)."""
+    s = inputs(b=3, collisions=np.array([1.0, 2.0, 5.0]))
+    total, parts = R.total_reward(s, {"orientation": 3.0, "collision": -1.0}, 0.02)
+    np.testing.assert_allclose(total, [0.04, 0.02, 0.0], atol=1e-15)       # (3 - 5) * 0.02 < 0 -> 0
+    assert parts == pytest.approx({"orientation": 0.06, "collision": -0.02 * 8 / 3})
+    # the same state at half the time step pays exactly half
+    half, _ = R.total_reward(s, {"orientation": 3.0, "collision": -1.0}, 0.01)
+    np.testing.assert_allclose(half, [0.02, 0.01, 0.0], atol=1e-15)
+
+
+def test_total_with_the_hind_table_at_rest():
+    """Standing still, upright at the target height, zero command: of the hind table's terms only
+    the two tracking terms, orientation and standing_tall are 1, the rest 0; one limb contact
+    takes the collision scale off, and a hundred clip the total to 0."""
+    table = R.SCALES["hind"]
+    s = inputs(collisions=np.array([1.0, 100.0]))
+    total, parts = R.total_reward(s, table, 0.02)
+    ones = table["tracking_lin_vel"] + table["tracking_ang_vel"] + table["orientation"] + table["standing_tall"]
+    np.testing.assert_allclose(total, [(ones + table["collision"]) * 0.02, 0.0])
+    assert ones + table["collision"] > 0                       # row 0 is not clipped
+    assert set(parts) == set(table)
+    zero = set(table) - {"tracking_lin_vel", "tracking_ang_vel", "orientation", "standing_tall", "collision"}
+    assert all(parts[k] == 0.0 for k in zero)
+    assert parts["standing_tall"] == pytest.approx(table["standing_tall"] * 0.02)
+    assert parts["collision"] == pytest.approx(table["collision"] * 50.5 * 0.02)
+
+
+# Every term on small hand-made batches: (term, overrides of the at-rest hind inputs, expected),
+# the expected values worked out by hand from the docstring equations, not from the code.
+E = np.exp
+TERM_CASES = [
+    # exp(-|c_xy - v_xy|^2 / sigma) * ((1 + cos) / 2)^2, sigma 0.1 on two legs, 0.25 on four
+    ("tracking_lin_vel", dict(command=np.array([[0.5, 0, 0], [0.5, 0, 0]]),
+                              vel_heading=np.array([[0.3, 0.1, 0.9], [0.5, 0, 0]]), up_cos=np.array([1.0, 0.0])),
+     [E(-0.5), 0.25]),
+    ("tracking_lin_vel", dict(mode="quad", lifted=np.zeros(4, bool), command=np.array([[0.5, 0, 0], [0, 0, 0]]),
+                              vel_heading=np.array([[0.0, 0, 0], [0.0, 0.5, 0]])),
+     [E(-1.0), E(-1.0)]),
+    # exp(-(c_yaw - w_z)^2 / 0.25) * orientation
+    ("tracking_ang_vel", dict(command=np.array([[0, 0, 1.0], [0, 0, 0]]), yaw_rate=np.array([0.5, 0.0]),
+                              up_cos=np.array([1.0, -1.0])),
+     [E(-1.0), 0.0]),
+    ("collision", dict(collisions=np.array([3, 0])), [3.0, 0.0]),
+    ("lin_vel_up", dict(vel_up=np.array([0.5, -2.0])), [0.25, 4.0]),
+    ("ang_vel_tilt", dict(ang_vel_tilt=np.array([[0.3, 0.4], [1.0, -2.0]])), [0.25, 5.0]),
+    ("action_rate", dict(action=np.vstack([np.full(12, 0.5), np.eye(12)[0]]),
+                         prev_action=np.vstack([np.zeros(12), -np.eye(12)[0]])),
+     [3.0, 4.0]),
+    # rear hips (joints 6 and 9) weigh 3, the other ten 1
+    ("joint_deviation", dict(q_dev=np.vstack([np.full(12, 0.1), -0.2 * np.eye(12)[6] + 0.1 * np.eye(12)[1]])),
+     [1.6, 0.7]),
+    ("orientation", dict(up_cos=np.array([0.0, 0.5])), [0.25, 0.5625]),
+    ("lifted_foot_force", dict(feet_force=np.array([[10.0, 5.0, 60.0, 60.0], [0.0, 3.0, 100.0, 0.0]])), [15.0, 3.0]),
+    ("lifted_foot_force", dict(mode="front", lifted=np.array([False, False, True, True]),
+                               feet_force=np.array([[10.0, 5.0, 60.0, 60.0], [0.0, 3.0, 100.0, 0.0]])),
+     [120.0, 100.0]),
+    # stance feet touching down: (t_air - 0.3) each on two legs, only while moving
+    ("feet_air_time", dict(command=np.array([[0.5, 0, 0], [0.0, 0.3, 0]]),
+                           first_contact=np.array([[False, False, True, True], [True, False, False, True]]),
+                           air_time=np.array([[0.0, 0.0, 0.5, 0.6], [0.9, 0.0, 0.0, 0.1]])),
+     [0.5, -0.2]),
+    ("feet_air_time", dict(command=np.array([[0.05, 0.05, 1.0], [0.5, 0, 0]]),
+                           first_contact=np.array([[False, False, True, True], [False, False, False, True]]),
+                           air_time=np.array([[0.0, 0.0, 0.5, 0.6], [0.0, 0.0, 0.9, 0.4]])),
+     [0.0, 0.1]),
+    ("feet_air_time", dict(mode="quad", lifted=np.zeros(4, bool), command=np.array([[0.5, 0, 0], [0.5, 0, 0]]),
+                           first_contact=np.array([[True, True, False, False], [False, False, False, False]]),
+                           air_time=np.array([[0.35, 0.25, 0.0, 0.0], [0.4, 0.4, 0.4, 0.4]])),
+     [0.1, 0.0]),
+    ("base_height", dict(base_height=np.array([0.45, 0.6])), [0.01, 0.0025]),
+    ("standing_tall", dict(base_height=np.array([0.45, 0.55])), [E(-1.0), 1.0]),
+    ("standing_tall", dict(base_height=np.array([0.75, 0.35])), [E(-4.0), E(-4.0)]),
+    # exactly one stance foot down, moving, upright; a lifted foot down does not count as stance
+    ("single_support", dict(command=np.array([[0.5, 0, 0], [0.5, 0, 0]]),
+                            feet_contact=np.array([[True, False, True, False], [False, False, True, True]])),
+     [1.0, 0.0]),
+    ("single_support", dict(command=np.array([[0.0, 0, 0.5], [0.5, 0, 0]]), up_cos=np.array([1.0, 0.5]),
+                            feet_contact=np.array([[False, False, False, True], [False, False, True, False]])),
+     [0.0, 0.0]),
+    ("vhip_angle", dict(theta=np.array([0.3, -0.2])), [0.09, 0.04]),
+    # sin^2(theta) / max(L, 0.05)^2
+    ("vhip_acceleration", dict(theta=np.array([np.pi / 6, np.pi / 2]), pendulum_length=np.array([0.5, 0.01])),
+     [1.0, 400.0]),
+    ("cart_table_handle", dict(handle=np.array([0.1, 0.02])), [0.1, 0.02]),
+    # phi(s') - phi(s): belly-down (phi 0) from the back (-1); onto a side (-1/2) from belly-down
+    ("righting", dict(gravity_body=np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0]]),
+                      prev_roll_potential=np.array([-1.0, 0.0])),
+     [1.0, -0.5]),
+]
+
+
+@pytest.mark.parametrize("term, overrides, expected", TERM_CASES,
+                         ids=[f"{c[0]}-{i}" for i, c in enumerate(TERM_CASES)])
+def test_every_term_against_hand_computed_values(term, overrides, expected):
+    np.testing.assert_allclose(R.TERMS[term](inputs(**overrides)), expected, rtol=1e-9, atol=1e-12)
+
+
+def test_every_term_has_a_hand_computed_case():
+    assert {c[0] for c in TERM_CASES} == set(R.TERMS)
 
 
 def gravity_rolled(roll, pitch=0.0):

@@ -17,7 +17,7 @@ def add_eval_args(p) -> None:
     p.add_argument("--checkpoint", help="policy file (default: checkpoints/<mode>.pt)")
     p.add_argument("--checkpoints", default="checkpoints", help="folder with quad/hind/front.pt (transitions)")
     p.add_argument("--vanilla", help="vanilla-ablation checkpoint to compare against (push suite)")
-    p.add_argument("--ablation-dir", default="checkpoints/ablation",
+    p.add_argument("--ablation-dir", default="checkpoints/ablation-350",
                    help="folder of <variant>_s<seed>.pt files, variant in tumbler, vanilla, no-r3, no-r5")
     p.add_argument("--agents", type=int, default=100)
     p.add_argument("--steps", type=int, default=1000)

@@ -30,7 +30,7 @@ def add_ablations_args(p) -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--runs", default="runs/ablation", help="training run folders")
-    p.add_argument("--dest", default="checkpoints/ablation", help="where the shipped files go")
+    p.add_argument("--dest", default="checkpoints/ablation-350", help="where the shipped files go")
     p.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
 
 
