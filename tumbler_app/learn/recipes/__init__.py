@@ -64,6 +64,21 @@ class Recipe:
                          f"{', '.join(s.name for s in self.stages)}")
 
 
+# the robust stages' ground: the mixed tiles with their curriculum, wide randomisation, and a
+# kick of up to 1 m/s every 5-15 s (legged_gym and the authors push every 15 s)
+ROBUST_GROUND = dict(terrain="mixed", randomization="wide", push_interval_range=(5.0, 15.0), curriculum_init_level=3)
+# a fine-tune starts PPO low (docs/decisions.md, "Fine-tune learning rate"), with the mirror loss
+FINETUNE_PPO = PPOStage(learning_rate=1e-4, mirror=0.1)
+
+
+def robust_recipe(mode: str, env: EnvStage, ppo: PPOStage, iterations: int = 3000) -> Recipe:
+    """`<mode>-robust`: the robust stage alone, from the kept resume state of the mode's
+    flat-ground policy (checkpoints/base/<mode>-flat.pt, a copy that shipping never overwrites)."""
+    return Recipe(f"{mode}-robust", mode, (
+        Stage("robust", iterations, init=f"checkpoints/base/{mode}-flat.pt", env=env, ppo=ppo),
+    ), note=f"starts from the flat-ground {mode} policy's kept resume state")
+
+
 def recipes() -> dict:
     from . import front, hind, quad
     found = {}

@@ -5,29 +5,25 @@ of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
 change what this recipe starts from)."""
 from __future__ import annotations
 
-from . import EnvStage, PPOStage, Recipe, Stage
+from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage, robust_recipe
 
 # Getting up and standing are practised every episode: a share of the starts are fallen poses,
 # with the righting shaping (rewards.roll_potential) and the mirror loss that taught hind.pt to
 # get up (docs/decisions.md).
 GETUP_ENV = dict(reset_shares=(0.3, 0.4, 0.3), fallen_tilt=(0.5, 1.0), righting=4.0)
-ROBUST_ENV = EnvStage(terrain="mixed", randomization="wide", push_interval_range=(5.0, 15.0),
-                      curriculum_init_level=3, **GETUP_ENV)
-ROBUST_PPO = PPOStage(learning_rate=1e-4, mirror=0.1)
+ROBUST_ENV = EnvStage(**ROBUST_GROUND, **GETUP_ENV)
 
 
 def default_config() -> Recipe:
     return Recipe("hind", "hind", (
         Stage("flat", 1500, init="fresh"),
-        Stage("getup", 1500, env=EnvStage(**GETUP_ENV), ppo=PPOStage(learning_rate=1e-4, mirror=0.1)),
-        Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
+        Stage("getup", 1500, env=EnvStage(**GETUP_ENV), ppo=FINETUNE_PPO),
+        Stage("robust", 3000, env=ROBUST_ENV, ppo=FINETUNE_PPO),
     ))
 
 
 def robust_config() -> Recipe:
-    return Recipe("hind-robust", "hind", (
-        Stage("robust", 3000, init="checkpoints/base/hind-flat.pt", env=ROBUST_ENV, ppo=ROBUST_PPO),
-    ), note="starts from the flat-ground hind policy's kept resume state")
+    return robust_recipe("hind", ROBUST_ENV, FINETUNE_PPO)
 
 
 def RECIPES():

@@ -3,12 +3,11 @@ then taking over mid-stride from recorded hind and front policies), `quad-robust
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up."""
 from __future__ import annotations
 
-from . import EnvStage, PPOStage, Recipe, Stage
+from . import ROBUST_GROUND, EnvStage, PPOStage, Recipe, Stage, robust_recipe
 
 HANDOVER = ("checkpoints/front.pt", "checkpoints/hind.pt")
 COMEDOWN_ENV = dict(reset_shares=(0.5, 0.4, 0.1), biped_tilt=(0.8, 1.0))
-ROBUST_ENV = EnvStage(terrain="mixed", randomization="wide", push_interval_range=(5.0, 15.0),
-                      curriculum_init_level=3, reset_shares=(0.4, 0.3, 0.3), biped_tilt=(0.3, 1.0),
+ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.4, 0.3, 0.3), biped_tilt=(0.3, 1.0),
                       fallen_tilt=(0.5, 1.0), righting=2.0)
 
 
@@ -23,9 +22,7 @@ def default_config() -> Recipe:
 
 
 def robust_config() -> Recipe:
-    return Recipe("quad-robust", "quad", (
-        Stage("robust", 3000, init="checkpoints/base/quad-flat.pt", env=ROBUST_ENV, ppo=PPOStage(learning_rate=1e-4)),
-    ), note="starts from the flat-ground quad policy's kept resume state")
+    return robust_recipe("quad", ROBUST_ENV, PPOStage(learning_rate=1e-4))
 
 
 def RECIPES():
