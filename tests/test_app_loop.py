@@ -68,6 +68,17 @@ def test_out_of_range_gui_values_are_clamped(app):
     assert app.panel._strength() == 3.0
 
 
+@pytest.mark.parametrize("typed, expected", [(1e9, 3.0), (-5.0, 0.1), (float("nan"), 0.1)])
+def test_a_typed_push_strength_outside_the_range_is_clamped_with_a_notice(app, monkeypatch, typed, expected):
+    shown = []
+    monkeypatch.setattr(app.notifier, "show", lambda title, body, **kw: shown.append(title))
+    app.panel.push_strength.value = typed
+    assert app.panel._strength() == expected and app.panel.push_strength.value == expected
+    assert shown == ["Push strength clamped"]
+    assert app.panel._strength() == expected and len(shown) == 1      # once: the slider now holds it
+
+
+
 def test_mode_switch_and_terrain_change_from_the_panel(app):
     app.tick()
     actions = app._actions()

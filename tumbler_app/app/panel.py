@@ -63,7 +63,10 @@ class ControlPanel:
         typed value outside them is clamped, the slider set to it, and a notice says so."""
         out = []
         for slider, (lo, hi) in zip(self.drive_sliders, command_range(self.range_mode)):
-            value = float(np.nan_to_num(slider.value, nan=0.0))
+            try:
+                value = float(np.nan_to_num(float(slider.value), nan=0.0))
+            except (TypeError, ValueError):     # text typed into the number field
+                value = 0.0
             clamped = float(np.clip(value, lo, hi))
             if clamped != slider.value:
                 slider.value = clamped
@@ -112,7 +115,18 @@ class ControlPanel:
                     self.actions.push(None if d is None else np.array(d, float), self._strength())
 
     def _strength(self) -> float:
-        return float(np.clip(np.nan_to_num(self.push_strength.value), 0.0, PUSH_MAX))
+        """The push slider's m/s within its range; a typed value outside it is clamped, with a notice."""
+        raw = self.push_strength.value
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            value = float("nan")
+        clamped = float(np.clip(np.nan_to_num(value, nan=self.push_strength.min), self.push_strength.min, PUSH_MAX))
+        if clamped != value:
+            self.push_strength.value = clamped
+            self.notifier.show("Push strength clamped", f"{raw!r} is outside [{self.push_strength.min:g}, "
+                               f"{PUSH_MAX:g}] m/s; set to {clamped:g}", color="yellow")
+        return clamped
 
     def _add_mode(self, gui, mode: str) -> None:
         with gui.add_folder("Mode (swaps the policy live)"):
