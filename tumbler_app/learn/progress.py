@@ -96,7 +96,7 @@ class TrainingLog(Logger):
             super().log(it, start_it, total_it, collect_time, learn_time, loss_dict, learning_rate,
                         action_std, rnd_weight, **kwargs)
         iteration_s = collect_time + learn_time
-        samples = self.cfg["num_steps_per_env"] * self.num_envs
+        samples = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size   # all ranks' envs
         self.iterations_done = it + 1
         self.samples_done += samples
         self.wall_done_s += iteration_s
@@ -120,6 +120,8 @@ class TrainingLog(Logger):
         }
         if levels:
             record["terrain_level"] = float(np.mean(levels))
+        if self.disable_logs:   # a distributed run's rank > 0: rank 0 prints and writes
+            return
         if self.writer is not None:
             self.writer.add_scalar("Perf/samples_per_s", record["samples_per_s"], it)
         print(format_line(record, self.target_iterations), flush=True)

@@ -101,12 +101,13 @@ def run_recipe(args) -> int:
         print(json.dumps({"recipe": recipe.name, "mode": recipe.mode, "run_dir": str(base),
                           "stages": [as_dict(recipe)["stages"][recipe.stages.index(s)] for s in stages]}, indent=2))
         return 0
+    say = print if int(os.environ.get("RANK", "0")) == 0 else (lambda *a, **k: None)   # rank 0 speaks
     for stage in stages:
         stage_dir = base / stage.name
         if _done(stage_dir, stage):
-            print(f"recipe {recipe.name}: stage {stage.name} is done ({stage_dir}); skipped", flush=True)
+            say(f"recipe {recipe.name}: stage {stage.name} is done ({stage_dir}); skipped", flush=True)
             continue
-        print(f"recipe {recipe.name}: stage {stage.name}, {stage.iterations} iterations, in {stage_dir}", flush=True)
+        say(f"recipe {recipe.name}: stage {stage.name}, {stage.iterations} iterations, in {stage_dir}", flush=True)
         code = _train(stage_settings(args, recipe, stage, Path(base)))
         if code != 0:
             return code

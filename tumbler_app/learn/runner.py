@@ -20,9 +20,10 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 import tumbler_app
+from tumbler_app.learn import distributed
 from tumbler_app.learn.checkpoint import (CheckpointError, FORMAT, atomic_torch_save, load_training_checkpoint,
                                           plain_data, read_checkpoint_file, save_policy)
-from tumbler_app.learn.progress import TrainingLog, truncate_history
+from tumbler_app.learn.progress import TrainingLog, read_history, truncate_history
 
 _CHECKPOINT_NAME = re.compile(r"^model_(\d+)\.pt$")
 
@@ -61,6 +62,11 @@ class TumblerRunner(OnPolicyRunner):
         self._last_save_time = time.monotonic()
         self._saved_iterations: int | None = None
 
+    def _configure_multi_gpu(self) -> None:
+        """rsl-rl's own insists on NCCL and cuda:LOCAL_RANK; distributed.py also runs gloo on the CPU
+        and swaps in the PPO that all-reduces (WORLD_SIZE > 1: torchrun or --nproc)."""
+        distributed.configure_runner(self)
+
     def describe(self) -> str:
         """Layer widths of the networks, e.g. 'estimator 180-256-128-6, actor 51-512-256-128-12, ...'."""
         def widths(mlp):
@@ -80,7 +86,7 @@ class TumblerRunner(OnPolicyRunner):
     def save_checkpoint(self) -> Path | None:
         """model_<iterations done>.pt now (unless already written for this iteration); prune old ones."""
         done = self.logger.iterations_done
-        if done == self._saved_iterations or done == 0:
+        if done == self._saved_iterations or done == 0 or self.gpu_global_rank != 0:   # rank 0 writes
             return None
         data = self.alg.save()
         data["iter"] = done
@@ -112,7 +118,10 @@ class TumblerRunner(OnPolicyRunner):
             except ValueError as exc:
                 raise CheckpointError(f"{path}: {exc}") from None
         self.current_learning_iteration = done
-        kept = truncate_history(self.run_dir, done)
+        if self.gpu_global_rank == 0:
+            kept = truncate_history(self.run_dir, done)
+        else:   # only rank 0 writes; the others read the same records
+            kept = [r for r in read_history(self.run_dir) if r["iteration"] <= done]
         self.logger.iterations_done = done
         self.logger.samples_done = kept[-1]["samples"] if kept else 0
         self.logger.wall_done_s = kept[-1]["wall_s"] if kept else 0.0

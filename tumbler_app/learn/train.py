@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tumbler_app.learn import distributed
 from tumbler_app.learn.checkpoint import CheckpointError, plain_data, write_model_card
 from tumbler_app.learn.config import ABLATIONS, ENTROPY_COEF, MODES, PRECISIONS, env_ablation, train_config
 from tumbler_app.learn.curves import plot_learning_curves
@@ -69,6 +70,10 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, help="CPU threads for physics and torch (default all)")
     parser.add_argument("--device", default="cpu",
                         help="torch device of the networks and PPO, e.g. cuda (physics always runs on the CPU)")
+    parser.add_argument("--nproc", type=int, default=1,
+                        help="train on N processes (ranks) with torch.distributed: each steps --num-envs envs "
+                             "with seed + rank, gradients are averaged, rank 0 writes the files; gloo on cpu, "
+                             "with --device cuda one GPU per rank (default 1; under torchrun, leave it out)")
     parser.add_argument("--save-minutes", type=float, default=3.0, help="checkpoint every M minutes of wall time")
     parser.add_argument("--keep", type=int, default=3, help="how many newest checkpoints to keep")
     parser.add_argument("--init", type=Path, default=None,
@@ -279,6 +284,7 @@ def build_model_card(run_dir: Path, run_meta: dict, train_cfg: dict) -> dict:
     algorithm = {k: v for k, v in train_cfg["algorithm"].items() if k != "class_name"}
     return {
         **{k: run_meta.get(k) for k in ("mode", "ablation", "beta", "seed", "num_envs", "terrain", "precision")},
+        "world_size": run_meta.get("world_size", 1),   # ranks; num_envs is per rank
         "recipe": run_meta.get("recipe"),
         "commit": run_meta.get("commit"),
         "iterations": progress.get("iteration", 0),
@@ -338,18 +344,23 @@ def _device(name: str) -> str:
 
 def _train(settings: dict) -> int:
     run_dir = settings["run_dir"]
+    try:   # WORLD_SIZE > 1 (torchrun, --nproc): this rank's threads and device, the process group
+        world = distributed.setup(settings)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(settings["threads"])
     start_iteration = 0
     if settings["resume"]:
         start_iteration = int(settings["checkpoint"].stem.split("_")[1])
     # A resumed segment gets a fresh random stream rather than replaying the first one.
-    seed = settings["seed"] + start_iteration
+    seed = settings["seed"] + start_iteration + world.rank   # each rank its own stream
     torch.manual_seed(seed)
     np.random.seed(seed)
 
-    if settings.get("handover_from") and not (run_dir / HANDOVER_BANK).is_file():
+    if settings.get("handover_from") and not (run_dir / HANDOVER_BANK).is_file() and world.is_main:
         print(_record_bank(settings, seed), flush=True)
+    distributed.barrier()   # the others wait for rank 0's bank
     env = make_env(settings, seed)
     train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
                              entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
@@ -360,10 +371,11 @@ def _train(settings: dict) -> int:
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
                     mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
-                    init=str(settings["init"]) if settings["init"] else None)
+                    init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size)
     if settings["resume"]:
         run_meta["init"] = _read_run_file(run_dir).get("init")
-    (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
+    if world.is_main:
+        (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
 
     runner = TumblerRunner(env, train_cfg, run_dir, run_meta, settings["iterations"],
                            save_minutes=settings["save_minutes"], keep=settings["keep"], device=settings["device"])
@@ -375,7 +387,10 @@ def _train(settings: dict) -> int:
         loaded = f", {runner.init_from(settings['init'])} from {settings['init']}"
     if settings["action_std"] is not None:
         loaded += f", action std set to {runner.set_action_std(settings['action_std'])}"
-    print(_header(settings, runner, loaded), flush=True)
+    if world.is_main:
+        print(_header(settings, runner, loaded), flush=True)
+    if world.is_distributed and world.is_main:
+        print(distributed.summary(world, settings, seed), flush=True)
 
     remaining = settings["iterations"] - runner.current_learning_iteration
     interrupted = False
@@ -387,9 +402,20 @@ def _train(settings: dict) -> int:
             runner.learn(remaining, init_at_random_ep_len=False)
         except KeyboardInterrupt:
             interrupted = True
-            print("\ninterrupted: saving a checkpoint", flush=True)
+            if world.is_main:
+                print("\ninterrupted: saving a checkpoint", flush=True)
+        except distributed.DistributedError as exc:   # a rank stopped: rank 0 keeps its progress, then fails
+            saved = runner.save_checkpoint() if world.is_main else None
+            if runner.logger.writer is not None:
+                runner.logger.writer.close()
+            raise distributed.DistributedError(f"{exc}" + (f" (saved {saved}; continue with --resume)"
+                                                           if saved else "")) from None
     else:
         print("the run already reached its iteration target", flush=True)
+    if not world.is_main:   # rank 0 writes the checkpoint, policy, card and curves
+        if not interrupted:
+            distributed.barrier()
+        return 130 if interrupted else 0
     checkpoint = runner.save_checkpoint() or newest_checkpoint(run_dir)
     if runner.logger.writer is not None:
         runner.logger.writer.close()
@@ -399,6 +425,8 @@ def _train(settings: dict) -> int:
     curves = plot_learning_curves(run_dir)
     print(f"done in {time.monotonic() - started:.0f} s: checkpoint {checkpoint}, policy {policy_path}, "
           f"card {card}, curves {curves}", flush=True)
+    if not interrupted:
+        distributed.barrier()   # all ranks leave together (a recipe's next stage reads these files)
     return 130 if interrupted else 0
 
 
@@ -417,6 +445,13 @@ def git_commit() -> str | None:
 
 def run_train(args: argparse.Namespace) -> int:
     try:
+        nproc = getattr(args, "nproc", 1)
+        error = distributed.launch_error(nproc, getattr(args, "device", "cpu"))
+        if error:
+            raise UsageError(error)
+        if nproc > 1 and "WORLD_SIZE" not in os.environ and not getattr(args, "dry_run", False):
+            _validate(args)   # once, here, before any rank starts
+            return distributed.launch(args, nproc)
         if getattr(args, "recipe", None) is not None:
             from tumbler_app.learn.recipe_run import run_recipe
             return run_recipe(args)
@@ -427,6 +462,17 @@ def run_train(args: argparse.Namespace) -> int:
     except UsageError as exc:
         print(f"tumbler train: error: {exc}", file=sys.stderr)
         return 2
-    except CheckpointError as exc:
-        print(f"tumbler train: error: {exc}", file=sys.stderr)
+    except (CheckpointError, distributed.DistributedError) as exc:
+        print(f"tumbler train: error: {exc}", file=sys.stderr, flush=True)
         return 1
+
+
+def _validate(args: argparse.Namespace) -> None:
+    """What the ranks would refuse (UsageError), checked before --nproc starts them."""
+    if getattr(args, "recipe", None) is not None:
+        from tumbler_app.learn.recipe_run import resolve_recipe
+        resolve_recipe(args)
+    elif getattr(args, "stage", None) or getattr(args, "overrides", None):
+        raise UsageError("--stage, --set and --dry-run need --recipe")
+    else:
+        resolve_settings(args)
