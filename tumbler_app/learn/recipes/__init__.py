@@ -80,11 +80,15 @@ def robust_recipe(mode: str, env: EnvStage, ppo: PPOStage, iterations: int = 300
 
 
 def recipes() -> dict:
+    """Each mode module holds its from-scratch `default_config()` and its robust stage's env and
+    PPO (ROBUST_ENV, ROBUST_PPO); the `<mode>-robust` recipe is built from those."""
     from . import front, hind, quad
     found = {}
     for module in (hind, front, quad):
-        for recipe in module.RECIPES():
-            found[recipe.name] = recipe
+        full = module.default_config()
+        found[full.name] = full
+        robust = robust_recipe(full.mode, module.ROBUST_ENV, module.ROBUST_PPO)
+        found[robust.name] = robust
     return found
 
 

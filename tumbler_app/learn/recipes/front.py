@@ -2,24 +2,17 @@
 from the kept resume state of the flat-ground front policy."""
 from __future__ import annotations
 
-from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage, robust_recipe
+from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 
 # the stand-up is practised more often with short episodes (docs/decisions.md, front-ft1)
 STANDUP_ENV = dict(reset_shares=(0.7, 0.3, 0.0), episode_s=6.0)
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.5, 0.5, 0.0))
+ROBUST_PPO = FINETUNE_PPO
 
 
 def default_config() -> Recipe:
     return Recipe("front", "front", (
         Stage("flat", 1100, init="fresh"),
         Stage("standup", 400, env=EnvStage(**STANDUP_ENV), ppo=FINETUNE_PPO),
-        Stage("robust", 3000, env=ROBUST_ENV, ppo=FINETUNE_PPO),
+        Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
     ))
-
-
-def robust_config() -> Recipe:
-    return robust_recipe("front", ROBUST_ENV, FINETUNE_PPO)
-
-
-def RECIPES():
-    return default_config(), robust_config()

@@ -5,26 +5,19 @@ of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
 change what this recipe starts from)."""
 from __future__ import annotations
 
-from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage, robust_recipe
+from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 
 # Getting up and standing are practised every episode: a share of the starts are fallen poses,
 # with the righting shaping (rewards.roll_potential) and the mirror loss that taught hind.pt to
 # get up (docs/decisions.md).
 GETUP_ENV = dict(reset_shares=(0.3, 0.4, 0.3), fallen_tilt=(0.5, 1.0), righting=4.0)
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, **GETUP_ENV)
+ROBUST_PPO = FINETUNE_PPO
 
 
 def default_config() -> Recipe:
     return Recipe("hind", "hind", (
         Stage("flat", 1500, init="fresh"),
         Stage("getup", 1500, env=EnvStage(**GETUP_ENV), ppo=FINETUNE_PPO),
-        Stage("robust", 3000, env=ROBUST_ENV, ppo=FINETUNE_PPO),
+        Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
     ))
-
-
-def robust_config() -> Recipe:
-    return robust_recipe("hind", ROBUST_ENV, FINETUNE_PPO)
-
-
-def RECIPES():
-    return default_config(), robust_config()

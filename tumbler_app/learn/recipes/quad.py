@@ -3,12 +3,13 @@ then taking over mid-stride from recorded hind and front policies), `quad-robust
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up."""
 from __future__ import annotations
 
-from . import ROBUST_GROUND, EnvStage, PPOStage, Recipe, Stage, robust_recipe
+from . import ROBUST_GROUND, EnvStage, PPOStage, Recipe, Stage
 
 HANDOVER = ("checkpoints/front.pt", "checkpoints/hind.pt")
 COMEDOWN_ENV = dict(reset_shares=(0.5, 0.4, 0.1), biped_tilt=(0.8, 1.0))
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.4, 0.3, 0.3), biped_tilt=(0.3, 1.0),
                       fallen_tilt=(0.5, 1.0), righting=2.0)
+ROBUST_PPO = PPOStage(learning_rate=1e-4)
 
 
 def default_config() -> Recipe:
@@ -17,13 +18,5 @@ def default_config() -> Recipe:
         Stage("comedown", 500, env=EnvStage(**COMEDOWN_ENV), ppo=PPOStage(learning_rate=1e-4)),
         Stage("handover", 300, env=EnvStage(handover_from=HANDOVER, bank_share=0.8, **COMEDOWN_ENV),
               ppo=PPOStage(learning_rate=1e-4)),
-        Stage("robust", 3000, env=ROBUST_ENV, ppo=PPOStage(learning_rate=1e-4)),
+        Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
     ))
-
-
-def robust_config() -> Recipe:
-    return robust_recipe("quad", ROBUST_ENV, PPOStage(learning_rate=1e-4))
-
-
-def RECIPES():
-    return default_config(), robust_config()
