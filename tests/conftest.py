@@ -112,3 +112,13 @@ def wait_until(predicate, timeout: float, what: str, interval: float = 0.05):
             return value
         time.sleep(interval)
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def hold_pose_checkpoints(directory: Path) -> dict:
+    """ModeCheckpoints whose quad and hind policies hold the default pose (front missing): an
+    app whose robot stands still and behaves the same every run."""
+    from tumbler_app.app.policies import ModeCheckpoint
+
+    entries = {m: ModeCheckpoint(m, Path(directory) / f"{m}.pt", policy=hold_pose_policy) for m in ("quad", "hind")}
+    entries["front"] = ModeCheckpoint("front", Path(directory) / "front.pt", problem="not in this test")
+    return entries

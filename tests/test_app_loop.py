@@ -115,3 +115,99 @@ def test_slow_motion_paces_the_wall_clock_not_the_physics(app):
     steps = app.last_report.step
     app.tick()
     assert app.last_report.step == steps + 2      # faster than real time: two control steps a tick
+
+
+# --- click to push ---------------------------------------------------------------------------
+@pytest.fixture
+def hold_app(port, tmp_path):
+    """The app on hold-pose policies (quad and hind; front missing): a robot that stands still,
+    so a push's effect can be measured."""
+    from conftest import hold_pose_checkpoints
+
+    app = TumblerApp(hold_pose_checkpoints(tmp_path), "hind", "plane", port=port)
+    yield app
+    app.close()
+
+
+class Click:
+    """What viser hands a scene click callback: a ray in viser's (shifted) world."""
+    def __init__(self, origin, direction):
+        self.ray_origin, self.ray_direction = tuple(map(float, origin)), tuple(map(float, direction))
+        self.screen_pos, self.modifier, self.client, self.client_id = (0.5, 0.5), None, None, 0
+
+
+def _settle_away_from_the_origin(app, offset=(3.0, -2.0)):
+    """Stand the robot at `offset` so the follow camera's world shift is far from zero: a click
+    ray not moved back into simulation coordinates then misses the robot."""
+    import mujoco
+    app.sim.data.qpos[0:2] += offset
+    mujoco.mj_forward(app.sim.model, app.sim.data)
+    for _ in range(30):
+        app.tick()
+    shift = app.scene.world_shift
+    assert np.linalg.norm(shift[:2] + app.sim.data.xpos[app.sim.trunk_id][:2]) < 0.05
+    return shift
+
+
+def test_clicking_the_trunk_from_the_side_pushes_it_away_from_the_viewer(hold_app):
+    app = hold_app
+    shift = _settle_away_from_the_origin(app)
+    app.panel.push_strength.value = 1.5
+    trunk_drawn = app.sim.data.xpos[app.sim.trunk_id] + shift        # where the browser draws it
+    # from the robot's right, a little above and behind, looking at the trunk: +y and down
+    direction = np.array([0.0, 1.0, -0.3])
+    origin = trunk_drawn - 1.2 * direction
+    v0 = app.sim.data.qvel[:3].copy()
+    assert np.linalg.norm(v0[:2]) < 0.05                                 # standing still
+    app.on_scene_click(Click(origin, direction))
+    app.tick()
+    push = [e for e in app.events if e.kind == "push"]
+    assert len(push) == 1 and push[0].data["body"] == "trunk" and push[0].data["magnitude"] == 1.5
+    at = np.array(push[0].data["at"])                                    # simulation coordinates
+    trunk = app.sim.data.xpos[app.sim.trunk_id]
+    assert np.linalg.norm(at[:2] - trunk[:2]) < 0.15 and at[1] < trunk[1]  # on the trunk's right side
+    np.testing.assert_allclose(push[0].data["direction_world"], [0.0, 1.0], atol=1e-9)   # the ray's horizontal part
+    assert app.scene.push_arrow_visible
+    for _ in range(5):                                                   # the force acts for 0.1 s
+        app.tick()
+    change = app.sim.data.qvel[:2] - v0[:2]
+    assert 0.7 * 1.5 < change[1] < 1.1 * 1.5 and abs(change[0]) < 0.15, change
+    assert not app.sim.data.qfrc_applied.any()
+
+
+@pytest.mark.parametrize("direction", [(0.3, 0.2, -1.0), (0.0, 1.0, 0.5), (0.0, -1.0, 0.0)],
+                         ids=["ground beside the robot", "over it into the sky", "away from it"])
+def test_a_click_that_misses_the_robot_does_nothing(hold_app, direction):
+    app = hold_app
+    shift = _settle_away_from_the_origin(app)
+    trunk_drawn = app.sim.data.xpos[app.sim.trunk_id] + shift
+    origin = trunk_drawn + np.array([0.0, -1.0, 0.4])     # the ground ray lands ~0.4 m from the feet
+    before = app.sim.data.qvel.copy()
+    app.on_scene_click(Click(origin, direction))
+    app.tick()
+    assert not [e for e in app.events if e.kind == "push"]
+    assert app.sim._force_push is None and not app.scene.push_arrow_visible
+    assert not app.sim.data.qfrc_applied.any()
+    assert np.abs(app.sim.data.qvel[:2] - before[:2]).max() < 0.05
+
+
+def test_view_checkboxes_switch_the_overlays_drawn_from_the_step(hold_app):
+    app = hold_app
+    for _ in range(60):
+        app.tick()
+    scene = app.scene
+    assert not scene._foot_arrows.visible and not scene._support.visible and scene._cop.visible
+    app.panel.foot_forces.value = True
+    app.panel.support_polygon.value = True
+    app.panel.cop_marker.value = False
+    app.clock.restart()             # ticked by hand, the loop runs "late" and would skip drawing
+    app.tick()
+    report = app.last_report
+    assert report.on_four_feet and (report.feet_force > 1.0).all()
+    assert scene._foot_arrows.visible and len(scene._foot_arrows.points) == 4
+    np.testing.assert_allclose(np.asarray(scene._foot_arrows.points)[:, 0], report.feet_pos, atol=1e-6)
+    lengths = np.asarray(scene._foot_arrows.points)[:, 1, 2] - np.asarray(scene._foot_arrows.points)[:, 0, 2]
+    np.testing.assert_allclose(lengths, 0.004 * report.feet_force, rtol=1e-5)
+    assert report.feet_force.sum() == pytest.approx(9.81 * app.sim.robot_mass, rel=0.15)   # standing still
+    assert scene._support.visible and np.asarray(scene._support.points).shape == (4, 2, 3)
+    assert not scene._cop.visible

@@ -119,3 +119,54 @@ def test_scene_builds_and_poses_on_every_terrain(server, terrain):
     scene.rebuild(build_model("plane"))
     assert set(_ground_nodes(server)) == {"plane0"}
     assert len(scene._body_frames) == model.nbody - 1
+
+
+def test_convex_hull_of_the_loaded_feet():
+    from tumbler_app.app.scene import convex_hull_2d
+
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.4]])          # one point inside
+    assert sorted(convex_hull_2d(square).tolist()) == [0, 1, 2, 3]
+    hull = convex_hull_2d(square)
+    x, y = square[hull, 0], square[hull, 1]
+    area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    assert area == pytest.approx(1.0)                                          # counter-clockwise
+    assert convex_hull_2d(np.array([[0, 0], [1, 1], [2, 2]])).tolist() in ([0, 2], [2, 0])   # collinear: a segment
+    assert convex_hull_2d(np.array([[3, 1], [0, 0]])).tolist() == [1, 0]
+    assert convex_hull_2d(np.array([[3, 1]])).tolist() == [0]
+
+
+def test_foot_force_arrows_support_polygon_and_cop_overlays(server):
+    from tumbler_app.app.scene import FOOT_FORCE_M_PER_N, SUPPORT_RGB, BalanceMarkers, RobotScene
+
+    model = build_model("plane")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    scene = RobotScene(server, model)
+    feet = np.array([[0.2, 0.15, 0.0], [0.2, -0.15, 0.0], [-0.2, 0.15, 0.01], [-0.2, -0.15, 0.0]])
+    force = np.array([30.0, 45.0, 0.2, 40.0])                 # the third foot is barely touching: not loaded
+    com, cop = np.array([0.0, 0.0, 0.3]), np.array([0.05, -0.02, 0.0])
+    markers = BalanceMarkers(True, com, cop, com - cop, np.full(3, np.nan), np.zeros(3), np.full(3, np.nan),
+                             feet_pos=feet, feet_force=force)
+    scene.update(data, markers)
+    assert not scene._foot_arrows.visible and not scene._support.visible and scene._cop.visible   # the defaults
+    scene.show_foot_forces = scene.show_support = True
+    scene.show_cop = False
+    scene.update(data, markers)
+    assert scene._foot_arrows.visible and scene._support.visible and not scene._cop.visible
+    loaded = [0, 1, 3]
+    expected = [[feet[i], feet[i] + [0.0, 0.0, FOOT_FORCE_M_PER_N * force[i]]] for i in loaded]
+    np.testing.assert_allclose(scene._foot_arrows.points, expected, atol=1e-6)
+    segments = np.asarray(scene._support.points)
+    assert segments.shape == (3, 2, 3)                       # a triangle: three loaded feet
+    assert np.asarray(scene._support.colors).tolist() == list(SUPPORT_RGB)   # one uniform colour
+    corners = {tuple(np.round(p[:2].astype(float), 4)) for p in segments.reshape(-1, 3)}
+    assert corners == {tuple(np.round(feet[i, :2], 4)) for i in loaded}
+    np.testing.assert_allclose(segments[1:, 0], segments[:-1, 1])            # a closed loop
+    np.testing.assert_allclose(segments[0, 0], segments[-1, 1])
+    # two feet loaded: a segment; one or none: no polygon; no feet data: nothing drawn
+    force2 = np.array([30.0, 0.0, 0.0, 40.0])
+    scene.update(data, BalanceMarkers(True, com, cop, com - cop, np.full(3, np.nan), np.zeros(3),
+                                      np.full(3, np.nan), feet_pos=feet, feet_force=force2))
+    assert np.asarray(scene._support.points).shape == (1, 2, 3) and len(scene._foot_arrows.points) == 2
+    scene.update(data, BalanceMarkers(True, com, cop, com - cop, np.full(3, np.nan), np.zeros(3), np.full(3, np.nan)))
+    assert not scene._support.visible and not scene._foot_arrows.visible

@@ -203,3 +203,78 @@ def test_a_fallen_bipedal_robot_is_got_up_by_the_quad_policy_and_rears_up_again(
     assert f"mode quad -> {mode}" in texts
     assert not any(t.startswith("reset (lay") for t in texts)
     assert report.mode == mode and report.upright
+
+
+# --- click pushes: a force at a point on the robot --------------------------------------------
+def _side_of_trunk(sim):
+    """A ray from 1 m to the robot's right (-y), level with the trunk, looking at it (+y)."""
+    trunk = sim.data.xpos[sim.trunk_id]
+    return trunk + np.array([0.0, -1.0, 0.0]), np.array([0.0, 1.0, 0.0])
+
+
+def _com_velocity(sim):
+    import mujoco
+    mujoco.mj_forward(sim.model, sim.data)     # velocities of this state, not the last substep's
+    mujoco.mj_subtreeVel(sim.model, sim.data)
+    return sim.data.subtree_linvel[1].copy()
+
+
+def test_a_ray_finds_the_robot_and_never_the_ground(sim):
+    for _ in range(5):
+        sim.step([0, 0, 0])
+    origin, direction = _side_of_trunk(sim)
+    body, point = sim.ray_hit(origin, 3 * direction)            # the direction need not be a unit vector
+    assert body == sim.trunk_id
+    trunk = sim.data.xpos[sim.trunk_id]
+    assert point[1] < trunk[1] and abs(point[2] - trunk[2]) < 1e-6 and abs(point[0] - trunk[0]) < 1e-6
+    assert sim.ray_hit(trunk + [1.0, 1.0, 1.0], [0.0, 0.0, -1.0]) is None        # straight onto the ground
+    assert sim.ray_hit(origin, -direction) is None                               # away from the robot
+    assert sim.ray_hit(origin, [0.0, 0.0, 0.0]) is None
+
+
+def test_a_force_push_gives_the_whole_robot_the_sliders_velocity_change():
+    """Weightless and off the ground, so nothing but the push changes the robot's momentum: after
+    the 0.1 s force the centre of mass moves at exactly the asked velocity change, and a push off
+    the centre of mass has also set the robot turning."""
+    sim = LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
+    sim.model.opt.gravity[:] = 0.0
+    sim.data.qpos[2] = 1.5
+    import mujoco
+    mujoco.mj_forward(sim.model, sim.data)
+    sim.step([0, 0, 0])
+    origin, direction = _side_of_trunk(sim)
+    origin = origin + np.array([0.06, 0.0, 0.0])             # towards the nose: off the centre of mass
+    body, point = sim.ray_hit(origin, direction)
+    v0, yaw0 = _com_velocity(sim), sim.data.qvel[5]
+    sim.push_at(body, point, direction[:2], 1.2)
+    event = sim.take_events()[-1]
+    assert event.kind == "push" and event.data["body"] == "trunk" and event.data["magnitude"] == 1.2
+    np.testing.assert_allclose(event.data["at"], point)
+    assert event.data["force_n"] == pytest.approx(sim.robot_mass * 1.2 / 0.1)
+    for _ in range(4):
+        sim.step([0, 0, 0])
+    assert _com_velocity(sim)[1] - v0[1] < 1.0                  # still pushing after 4 of 5 steps
+    sim.step([0, 0, 0])
+    np.testing.assert_allclose(_com_velocity(sim) - v0, [0.0, 1.2, 0.0], atol=2e-3)
+    assert sim.data.qvel[5] - yaw0 > 0.2                       # pushed +y ahead of the CoM: turns left
+    sim.step([0, 0, 0])
+    np.testing.assert_allclose(_com_velocity(sim) - v0, [0.0, 1.2, 0.0], atol=2e-3)   # and then it stops
+    assert not sim.data.qfrc_applied.any()
+
+
+def test_a_force_push_on_a_standing_robot_moves_it_along_the_push(sim):
+    """On its feet the ground's friction takes some of the push; most of it remains."""
+    twin = LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
+    for s in (sim, twin):
+        for _ in range(30):
+            s.step([0, 0, 0])
+    np.testing.assert_array_equal(sim.data.qvel, twin.data.qvel)
+    origin, direction = _side_of_trunk(sim)
+    sim.push_at(*sim.ray_hit(origin, direction), direction[:2], 1.0)
+    for _ in range(5):
+        sim.step([0, 0, 0])
+        twin.step([0, 0, 0])
+    change = sim.data.qvel[:2] - twin.data.qvel[:2]
+    assert 0.7 < change[1] < 1.1 and abs(change[0]) < 0.1, change
+    sim.reset("test")                                           # a reset ends a push still acting
+    assert sim._force_push is None and not sim.data.qfrc_applied.any()

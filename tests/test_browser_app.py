@@ -89,7 +89,8 @@ def test_slider_key_and_push_reach_the_simulation(running_app, chromium, tmp_pat
 
     # 3. a push: the body's velocity (read from MjData before and after) jumps by the kick
     page.get_by_role("button", name="↑", exact=True).click()
-    push = wait_until(lambda: next((e for e in list(app.events) if e.kind == "push"), None), PAGE_TIMEOUT_S,
+    push = wait_until(lambda: next((e for e in list(app.events) if e.kind == "push" and e.data.get("via") != "click"),
+                                   None), PAGE_TIMEOUT_S,
                       "the push to reach the simulation")
     kick = np.subtract(push.data["velocity_after"], push.data["velocity_before"])
     assert np.linalg.norm(kick) == pytest.approx(1.0, abs=1e-6)      # default strength 1 m/s

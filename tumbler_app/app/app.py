@@ -10,6 +10,7 @@ import collections
 import logging
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import viser
@@ -19,8 +20,9 @@ from .inbox import Inbox
 from .notices import Notifier
 from .pacing import RateMeter, RealTimeClock, check_speed, ticks_for
 from .panel import ControlPanel, PanelActions
-from .policies import ModeCheckpoint
+from .policies import ModeCheckpoint, load_file, survey
 from .readouts import LoopStatus, Readouts
+from .replay import FALL_LEAD_S, LiveSnapshot, Replay, ReplayBuffer
 from .rerun_log import RerunLogger
 from .scene import RobotScene
 from .simulation import Event, LiveSimulation, StepReport
@@ -34,6 +36,7 @@ EVENT_NOTICES = {
     "unstable": ("Simulation reset", "yellow"),
     "mode": ("Mode switched", "blue"),
     "terrain": ("Terrain changed", "blue"),
+    "checkpoint": ("Checkpoint swapped", "blue"),
 }
 
 
@@ -43,7 +46,8 @@ class PortInUse(RuntimeError):
 
 class TumblerApp:
     def __init__(self, checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str,
-                 host: str = "127.0.0.1", port: int = 8080, rerun: RerunLogger | None = None):
+                 host: str = "127.0.0.1", port: int = 8080, rerun: RerunLogger | None = None,
+                 checkpoint_dir: Path | None = None):
         self.checkpoints = checkpoints
         self.rerun = rerun or RerunLogger("off", "")
         policies = {m: e.policy for m, e in checkpoints.items() if e.available}
@@ -60,7 +64,12 @@ class TumblerApp:
         self.notifier = Notifier(self.server)
         self.inbox = Inbox()
         self.readouts = Readouts(self.server)
-        self.panel = ControlPanel(self.server, self.notifier, self._actions(), checkpoints, mode, terrain)
+        # the picker lists every *.pt under the checkpoints folder (that of <mode>.pt unless given)
+        self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else \
+            Path(next(iter(checkpoints.values())).path).parent
+        self.checkpoint_files = survey(self.checkpoint_dir)
+        self.panel = ControlPanel(self.server, self.notifier, self._actions(), dict(checkpoints), mode, terrain,
+                                  self.checkpoint_files, self.checkpoint_dir)
         self.scene = RobotScene(self.server, self.sim.model)
         self._model_version = self.sim.model_version
         self.speed = 1.0
@@ -76,6 +85,13 @@ class TumblerApp:
         self.events: collections.deque[Event] = collections.deque(maxlen=2000)   # read by tests
         self.last_report: StepReport | None = None
         self.rng = np.random.default_rng()
+        self.replay_buffer = ReplayBuffer()     # the last 30 s, one frame per control step
+        self.replay: Replay | None = None      # the playback while one runs (the live run is paused)
+        self._live_snapshot: LiveSnapshot | None = None
+        self._readouts_snapshot = None
+        self._replay_drawn = -1                # frame index last drawn / shown in the readouts
+        self._replay_readout = -1
+        self.server.scene.on_click()(self.on_scene_click)
 
     @property
     def url(self) -> str:
@@ -84,21 +100,91 @@ class TumblerApp:
     # --- what the panel may ask (each queued for the loop) -----------------------------------
     def _actions(self) -> PanelActions:
         post = self.inbox.post
+        live = self._live
         return PanelActions(
-            push=lambda direction, strength: post("push", lambda: self._push(direction, strength)),
-            reset=lambda: post("reset", lambda: self.sim.reset("reset button")),
-            set_mode=lambda mode: post(f"switch to {mode}", lambda: self._set_mode(mode)),
-            set_terrain=lambda name: post(f"terrain {name}", lambda: self._set_terrain(name)),
+            push=lambda direction, strength: post("push", live(lambda: self._push(direction, strength))),
+            reset=lambda: post("reset", live(lambda: self.sim.reset("reset button"))),
+            set_mode=lambda mode: post(f"switch to {mode}", live(lambda: self._set_mode(mode))),
+            set_terrain=lambda name: post(f"terrain {name}", live(lambda: self._set_terrain(name))),
             set_paused=self._set_paused,
-            single_step=lambda: post("single step", self._queue_single_step),
+            single_step=lambda: post("single step", live(self._queue_single_step)),
             set_speed=lambda speed: post(f"speed {speed:g}x", lambda: self.set_speed(speed)),
+            replay=lambda from_fall: post("replay last fall" if from_fall else "replay",
+                                          lambda: self.start_replay(from_fall)),
+            replay_play_pause=lambda: post("replay play / pause", self.replay_play_pause),
+            replay_seek=lambda seconds: post("replay scrub", lambda: self.replay_seek(seconds)),
+            leave_replay=lambda: post("leave replay", self.leave_replay),
+            pick_checkpoint=self.pick_checkpoint,
         )
+
+    def pick_checkpoint(self, mode: str, path: Path) -> bool:
+        """The picker (viser thread): load the file here, off the loop, then swap it in on the loop.
+        A file that does not load, or holds another mode's policy, is refused with the reason and
+        the policy in use keeps running.  True when the swap was queued."""
+        entry = load_file(mode, Path(path))
+        if not entry.available:
+            in_use = self.checkpoints[mode]
+            keeps = f"{in_use.path.name} stays in use" if in_use.available else "the mode stays unavailable"
+            self.notifier.show("Checkpoint refused", f"{mode}: {entry.problem}; {keeps}", color="red", seconds=8.0)
+            self.inbox.post("picker back", lambda: self.panel.show_checkpoint(mode, self.checkpoints[mode]))
+            return False
+        self.inbox.post(f"use {entry.path.name} for {mode}", lambda: self._use_checkpoint(entry))
+        return True
+
+    def _use_checkpoint(self, entry: ModeCheckpoint) -> None:
+        self.checkpoints[entry.mode] = entry
+        self.sim.replace_policy(entry.mode, entry.policy, self.panel._label(entry.path))
+        self.panel.show_checkpoint(entry.mode, entry)
+
+    def _live(self, request):
+        """A request that changes the live simulation ends a replay first (back to the live state)."""
+        def run():
+            if self.replay is not None:
+                self.leave_replay()
+            return request()
+        return run
 
     def _push(self, direction, strength: float) -> None:
         if direction is None:
             angle = self.rng.uniform(-np.pi, np.pi)
             direction = np.array([np.cos(angle), np.sin(angle)])
         self.sim.push(direction, strength)
+
+    def on_scene_click(self, event) -> None:
+        """A click in the 3D view (viser thread): queue a push where its ray meets the robot, along
+        the ray's horizontal part, as strong as the push slider.  The ray is in viser's world,
+        which the follow camera shifts: it is moved back into simulation coordinates here, with
+        the shift drawn now (it moves by millimetres a frame)."""
+        origin = self.scene.to_simulation(event.ray_origin)
+        direction = np.asarray(event.ray_direction, dtype=float).reshape(3)
+        strength = self.panel._strength()
+        self.inbox.post("click push", lambda: self._click_push(origin, direction, strength))
+
+    def _click_push(self, origin: np.ndarray, direction: np.ndarray, strength: float) -> bool:
+        """Push where the ray hits the robot; a ray that misses it (ground, sky) or looks straight
+        down (no horizontal part) does nothing, and so does a click on a replay.  True when it pushed."""
+        if self.replay is not None:
+            return False
+        horizontal = direction[:2]
+        length = float(np.linalg.norm(horizontal))
+        if not np.isfinite(length) or length < 1e-6 * max(float(np.linalg.norm(direction)), 1e-12):
+            return False
+        hit = self.sim.ray_hit(origin, direction)
+        if hit is None:
+            return False
+        body, point = hit
+        self.sim.push_at(body, point, horizontal, strength)    # its event shows the arrow (_handle)
+        return True
+
+    def _show_push(self, event: Event) -> None:
+        """The red arrow, for a moment, ending where a push landed (live, or passed in a replay)."""
+        data = event.data
+        if "at" not in data:
+            return
+        kick = data["kick"] if "kick" in data else np.subtract(data["velocity_after"], data["velocity_before"])
+        kick = np.asarray(kick, dtype=float)[:2]
+        if np.linalg.norm(kick) > 1e-9:
+            self.scene.show_push(np.asarray(data["at"], dtype=float), kick)
 
     def _set_mode(self, mode: str) -> None:
         self.sim.set_mode(mode)
@@ -115,6 +201,91 @@ class TumblerApp:
         self.speed = check_speed(float(speed))
         self._steps_per_tick, self.clock.period = ticks_for(self.speed, CONTROL_DT)
         self.clock.restart()
+
+    # --- instant replay (loop thread) -----------------------------------------------------
+    def start_replay(self, from_fall: bool = False) -> bool:
+        """Pause the live run and play back the buffer from its start, or from FALL_LEAD_S before
+        the newest fall in it.  Already replaying: just jump there.  False when there is nothing
+        to show (a notice says why)."""
+        frames = self.replay.frames if self.replay is not None else self.replay_buffer.frames
+        if not frames:
+            self.notifier.show("Nothing to replay", "no simulation steps recorded yet", color="yellow")
+            return False
+        start = 0
+        if from_fall:
+            oldest = frames[0].sim_time
+            fall = next((e for e in reversed(self.events) if e.kind == "fall" and e.sim_time >= oldest), None)
+            if fall is None:
+                self.notifier.show("No fall to replay", f"no fall in the last {frames[-1].sim_time - oldest:.0f} s",
+                                   color="yellow")
+                return False
+            start = fall.sim_time - FALL_LEAD_S
+        if self.replay is None:
+            self._live_snapshot = LiveSnapshot.take(self.sim.model, self.sim.data, self.sim.controller, self.paused)
+            self._readouts_snapshot = self.readouts.snapshot()
+            self.replay = Replay(self.sim.model, frames)
+            self.paused = True
+        replay = self.replay
+        replay.seek(replay.index_at(start) if from_fall else 0)
+        replay.playing = True
+        self._replay_drawn = self._replay_readout = -1
+        self.clock.restart()
+        return True
+
+    def replay_seek(self, seconds_from_end: float) -> None:
+        """The scrubber: show the frame that many seconds (<= 0) before the pause; playback stops."""
+        if self.replay is not None:
+            self.replay.seek_from_end(float(seconds_from_end))
+            self.replay.playing = False
+
+    def replay_play_pause(self) -> None:
+        replay = self.replay
+        if replay is None:
+            return
+        if not replay.playing and replay.index == len(replay.frames) - 1:
+            replay.seek(0)                     # played to the end: play again from the start
+        replay.playing = not replay.playing
+        self.clock.restart()
+
+    def leave_replay(self) -> None:
+        """Back to live: the paused live state exactly as it was, and running again if it ran."""
+        if self.replay is None:
+            return
+        snapshot = self._live_snapshot
+        snapshot.restore(self.sim.model, self.sim.data, self.sim.controller)
+        self.readouts.restore(self._readouts_snapshot)
+        self.replay, self._live_snapshot, self._readouts_snapshot = None, None, None
+        self.paused = snapshot.was_paused
+        self.panel.show_replay(False)
+        self.clock.restart()
+        self._draw()
+
+    def _tick_replay(self, rebuilt: bool) -> None:
+        replay = self.replay
+        shown = replay.index
+        replay.advance(self._steps_per_tick)
+        for frame in replay.frames[shown + 1: replay.index + 1]:      # pushes played past
+            for event in frame.report.events:
+                if event.kind == "push":
+                    self._show_push(event)
+        self.panel.show_replay(True, replay.seconds_from_end, replay.duration, replay.playing)
+        # a frame stopped on (scrubbed to, or the end) is always drawn; one played past may be skipped
+        behind = replay.playing and self.clock.behind() >= CONTROL_DT
+        if (replay.index != self._replay_drawn or rebuilt) and not behind:
+            self._replay_drawn = replay.index
+            report = replay.frame.report
+            with self.server.atomic():
+                self.scene.update(replay.data, report.markers)
+                trunk = replay.data.xpos[self.sim.trunk_id]
+                self.scene.center_on(trunk[:2], float(self.sim.ground(trunk[0], trunk[1])))
+            self.frame_rate.add()
+
+    def _replay_text(self) -> str:
+        r = self.replay
+        if r is None:
+            return ""
+        return (f"{'playing' if r.playing else 'stopped'} at {r.seconds_from_end:+.2f} s of {r.duration:.1f} s "
+                f"(t = {r.frame.sim_time:.2f} s)")
 
     def _set_paused(self, paused: bool) -> None:
         self.paused = paused
@@ -147,22 +318,28 @@ class TumblerApp:
         rebuilt = self._sync_scene_with_model()
         self._sync_view_options()
         stepped = False
-        if not self.paused or self._single_steps > 0:
+        if self.replay is not None:
+            self._tick_replay(rebuilt)
+        elif not self.paused or self._single_steps > 0:
             steps = 1 if self.paused else self._steps_per_tick
             self._single_steps = max(0, self._single_steps - 1)
             for _ in range(steps):
                 self._handle(self.sim.step(self.panel.command()))
             stepped = True
         # Drawing is skipped while the loop runs late, so physics keeps real time first.
-        if (stepped or rebuilt) and self.clock.behind() < CONTROL_DT:
+        if (stepped or rebuilt) and self.replay is None and self.clock.behind() < CONTROL_DT:
             self._draw()
         now = time.monotonic()
         if now >= self._next_readout:
             self._next_readout = now + READOUT_PERIOD_S
+            if self.replay is not None and self.replay.index != self._replay_readout:
+                self._replay_readout = self.replay.index
+                self.readouts.show_replay(self.replay.reports_until_now(self.readouts.history_steps))
             self.readouts.refresh(self._status())
 
     def _handle(self, report: StepReport) -> None:
         self.last_report = report
+        self.replay_buffer.record(self.sim.model, self.sim.data, report)
         self.sim_rate.add(CONTROL_DT)
         self.readouts.record(report)
         self.readouts.add_events(report.events)
@@ -172,6 +349,8 @@ class TumblerApp:
                 self.panel.show_mode(report.mode)
             self.events.append(event)
             self.counts[event.kind] += 1
+            if event.kind == "push":
+                self._show_push(event)
             log.info("event: %s", event.text)
             if event.kind in EVENT_NOTICES:
                 title, colour = EVENT_NOTICES[event.kind]
@@ -189,6 +368,7 @@ class TumblerApp:
         if self.sim.model_version == self._model_version:
             return False
         self._model_version = self.sim.model_version
+        self.replay_buffer.clear()             # frames of another model cannot be replayed on this one
         self.scene.rebuild(self.sim.model)
         self.rerun.log_model(self.sim.model, self.sim.ground)
         self.scene.set_see_through(self._see_through)
@@ -199,6 +379,9 @@ class TumblerApp:
     def _sync_view_options(self) -> None:
         self.scene.follow = bool(self.panel.follow.value)
         self.scene.show_velocity = bool(self.panel.velocity_arrows.value)
+        self.scene.show_cop = bool(self.panel.cop_marker.value)
+        self.scene.show_foot_forces = bool(self.panel.foot_forces.value)
+        self.scene.show_support = bool(self.panel.support_polygon.value)
         see_through = bool(self.panel.see_through.value)
         if see_through != self._see_through:
             self._see_through = see_through
@@ -208,4 +391,5 @@ class TumblerApp:
         return LoopStatus(
             terrain=self.sim.terrain, paused=self.paused, real_time_factor=self.sim_rate.rate(), speed=self.speed,
             frame_rate=self.frame_rate.rate(), policy_verdict=self.checkpoints[self.sim.mode].verdict(),
-            falls=self.counts["fall"], recoveries=self.counts["recovery"], unstable_resets=self.counts["unstable"])
+            falls=self.counts["fall"], recoveries=self.counts["recovery"], unstable_resets=self.counts["unstable"],
+            replay=self._replay_text())

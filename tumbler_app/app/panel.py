@@ -6,6 +6,7 @@ never touch the simulation: they call the app's actions, which queue requests fo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -13,8 +14,9 @@ import viser
 
 from ..robot import TERRAINS
 from .notices import Notifier, guarded
-from .policies import MODE_LABELS, MODES, ModeCheckpoint, card_markdown
+from .policies import MODE_LABELS, MODES, CheckpointFile, ModeCheckpoint, card_markdown
 from .pacing import SPEEDS, check_speed
+from .replay import FALL_LEAD_S, REPLAY_S
 from .simulation import PUSH_MAX, command_range
 
 KEY_STEP = 0.1   # command change per key press
@@ -39,11 +41,17 @@ class PanelActions:
     set_paused: Callable[[bool], None]
     single_step: Callable[[], None]
     set_speed: Callable[[float], None]
+    replay: Callable[[bool], None] = lambda from_fall: None     # True: from 3 s before the last fall
+    replay_play_pause: Callable[[], None] = lambda: None
+    replay_seek: Callable[[float], None] = lambda seconds_from_end: None
+    leave_replay: Callable[[], None] = lambda: None
+    pick_checkpoint: Callable[[str, Path], None] = lambda mode, path: None
 
 
 class ControlPanel:
     def __init__(self, server: viser.ViserServer, notifier: Notifier, actions: PanelActions,
-                 checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str):
+                 checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str,
+                 checkpoint_files: list[CheckpointFile] | None = None, checkpoint_dir: Path | None = None):
         self.server, self.notifier, self.actions = server, notifier, actions
         self.checkpoints = checkpoints
         gui = server.gui
@@ -52,7 +60,9 @@ class ControlPanel:
         self._add_drive(gui, mode)
         self._add_push(gui)
         self._add_mode(gui, mode)
+        self._add_pickers(gui, checkpoint_files or [], checkpoint_dir)
         self._add_simulation(gui, terrain)
+        self._add_replay(gui)
         self._add_view(gui)
         self._add_cards(gui)
         self._add_keys(gui)
@@ -103,7 +113,8 @@ class ControlPanel:
     def _add_push(self, gui) -> None:
         with gui.add_folder("Push (velocity kick)"):
             self.push_strength = gui.add_slider("Strength (m/s)", min=0.1, max=PUSH_MAX, step=0.1, initial_value=1.0)
-            gui.add_markdown("Arrows are relative to the robot's heading (↑ = push it forward).")
+            gui.add_markdown("Arrows are relative to the robot's heading (↑ = push it forward). "
+                             "Or click the robot in the 3D view: a push at that point, away from you.")
             directions = {label: d for _, row in PUSH_ROWS for label, d in row}
             for name, row in PUSH_ROWS:
                 group = gui.add_button_group(name, options=[label for label, _ in row])
@@ -142,6 +153,62 @@ class ControlPanel:
                     f"_{MODE_LABELS[m]} is disabled: {self.checkpoints[m].problem}_" for m in missing))
         self.show_mode(mode)
 
+    NO_FILE = "(none)"
+
+    def _label(self, path: Path) -> str:
+        try:
+            return Path(path).resolve().relative_to(self._checkpoint_dir.resolve()).as_posix()
+        except (ValueError, AttributeError, OSError):
+            return Path(path).name
+
+    def _add_pickers(self, gui, files: list[CheckpointFile], directory: Path | None) -> None:
+        """Per mode, a dropdown of every checkpoint under the folder: the usable ones first, then
+        the others marked ✗ with a short reason (picking one is refused, with the full reason)."""
+        self._checkpoint_dir = Path(directory) if directory is not None else None
+        self.checkpoint_pickers, self.checkpoint_verdicts, self._picker_files = {}, {}, {}
+        with gui.add_folder("Checkpoints (swap live)", expand_by_default=False):
+            for m in MODES:
+                entry = self.checkpoints[m]
+                current = self._label(entry.path) if entry.available else self.NO_FILE
+                options = {current: entry.path if entry.available else None}
+                for f in files:
+                    if f.problem_for(m) is None:
+                        options.setdefault(f.label, f.path)
+                for f in files:
+                    if f.problem_for(m) is not None and f.label != current:
+                        short = "unreadable" if f.problem else f"{f.mode} policy"
+                        options[f"✗ {f.label} ({short})"] = f.path
+                self._picker_files[m] = options
+                picker = gui.add_dropdown(f"{MODE_LABELS[m]}", options=list(options), initial_value=current)
+                picker.on_update(self._guard(f"{m} checkpoint")(lambda event, m=m: self._picked(m, event)))
+                self.checkpoint_pickers[m] = picker
+                self.checkpoint_verdicts[m] = gui.add_markdown(f"_{entry.verdict()}_")
+            broken = [f for f in files if f.problem]
+            if broken:
+                gui.add_markdown("**Unusable files**\n\n" + "\n".join(f"- `{f.label}`: {f.problem}" for f in broken))
+
+    def _picked(self, mode: str, event) -> None:
+        if event.client is None:      # the loop setting the dropdown back (show_checkpoint)
+            return
+        path = self._picker_files[mode].get(self.checkpoint_pickers[mode].value)
+        if path is None:
+            raise ValueError(f"no checkpoint file behind {self.checkpoint_pickers[mode].value!r}")
+        self.actions.pick_checkpoint(mode, Path(path))
+
+    def show_checkpoint(self, mode: str, entry: ModeCheckpoint) -> None:
+        """The picker, bar status, card and mode button for the checkpoint `mode` now uses."""
+        self.checkpoints[mode] = entry
+        picker = self.checkpoint_pickers[mode]
+        label = self._label(entry.path) if entry.available else self.NO_FILE
+        if label not in self._picker_files[mode]:
+            self._picker_files[mode][label] = entry.path
+            picker.options = list(self._picker_files[mode])
+        picker.value = label
+        self.checkpoint_verdicts[mode].content = f"_{entry.verdict()}_"
+        self.card_markdowns[mode].content = card_markdown(entry)
+        if entry.available:
+            self.mode_buttons[mode].disabled = False
+
     def show_mode(self, mode: str) -> None:
         self.set_ranges(mode)
         for m, button in self.mode_buttons.items():
@@ -164,6 +231,49 @@ class ControlPanel:
             reset.on_click(self._guard("reset")(lambda _: self.actions.reset()))
             gui.add_markdown(" · ".join(f"`{k}` {v}" for k, v in TERRAIN_LABELS.items()))
 
+    def _add_replay(self, gui) -> None:
+        self.replaying = False
+        with gui.add_folder(f"Replay (last {REPLAY_S:g} s)", expand_by_default=False):
+            self.replay_button = gui.add_button("Replay", icon=viser.Icon.PLAYER_SKIP_BACK)
+            self.replay_button.on_click(self._guard("replay")(lambda _: self.actions.replay(False)))
+            self.replay_fall_button = gui.add_button("Replay last fall", icon=viser.Icon.ALERT_TRIANGLE)
+            self.replay_fall_button.on_click(self._guard("replay last fall")(lambda _: self.actions.replay(True)))
+            self.replay_time = gui.add_slider("Replay time (s)", min=-REPLAY_S, max=0.0, step=0.02,
+                                              initial_value=0.0, disabled=True)
+            self.replay_time.on_update(self._guard("replay scrub")(self._scrubbed))
+            self.replay_play = gui.add_button("Pause replay", icon=viser.Icon.PLAYER_PAUSE, disabled=True)
+            self.replay_play.on_click(self._guard("replay play / pause")(lambda _: self.actions.replay_play_pause()))
+            self.leave_button = gui.add_button("Back to live", icon=viser.Icon.PLAYER_PLAY, disabled=True)
+            self.leave_button.on_click(self._guard("leave replay")(lambda _: self.actions.leave_replay()))
+            gui.add_markdown(f"Replay pauses the live run and plays back its last {REPLAY_S:g} s at the chosen speed "
+                             f"(time is seconds before the pause). _Replay last fall_ starts {FALL_LEAD_S:g} s before "
+                             "the newest fall. _Back to live_ resumes exactly where it paused.")
+
+    def _scrubbed(self, event) -> None:
+        if event.client is None:       # the loop moving the slider as the replay plays
+            return
+        self.actions.replay_seek(float(self.replay_time.value))
+
+    def show_replay(self, replaying: bool, seconds_from_end: float = 0.0, duration: float = REPLAY_S,
+                    playing: bool = False) -> None:
+        """The replay controls as the loop's replay stands (called by the loop only)."""
+        if replaying != self.replaying:
+            self.replaying = replaying
+            self.replay_time.disabled = not replaying
+            self.replay_play.disabled = not replaying
+            self.leave_button.disabled = not replaying
+            self.pause_button.disabled = replaying          # the live run stays paused while replaying
+            self.step_button.disabled = replaying or not self.paused
+        if replaying:
+            low = -max(round(duration, 2), 0.02)
+            if self.replay_time.min != low:
+                self.replay_time.min = low
+            self.replay_time.value = float(np.clip(round(seconds_from_end, 2), low, 0.0))
+            label = "Pause replay" if playing else "Play replay"
+            if self.replay_play.label != label:
+                self.replay_play.label = label
+                self.replay_play.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+
     def _speed(self) -> float:
         value = str(self.speed.value).rstrip("x")
         try:
@@ -182,14 +292,18 @@ class ControlPanel:
             self.follow = gui.add_checkbox("Camera follows robot", initial_value=True)
             self.see_through = gui.add_checkbox("See-through robot", initial_value=True)
             self.velocity_arrows = gui.add_checkbox("Velocity arrows", initial_value=True)
+            self.cop_marker = gui.add_checkbox("Centre of pressure (CoP)", initial_value=True)
+            self.foot_forces = gui.add_checkbox("Foot contact forces", initial_value=False)
+            self.support_polygon = gui.add_checkbox("Support polygon", initial_value=False)
             gui.add_markdown("<span style='color:#1e78ff'>■ truth</span> &nbsp; "
                              "<span style='color:#ff8c00'>■ estimate</span>: sphere = CoM, disc = CoP, "
-                             "thick arrow = CoM−CoP, thin arrow = body velocity (0.5 s).")
+                             "thick arrow = CoM−CoP, thin arrow = body velocity (0.5 s). "
+                             "<span style='color:#28aa3c'>■</span> foot contact force (4 mm/N), "
+                             "<span style='color:#e6be14'>■</span> support polygon of the loaded feet.")
 
     def _add_cards(self, gui) -> None:
         with gui.add_folder("Policies (model cards)", expand_by_default=False):
-            for m in MODES:
-                gui.add_markdown(card_markdown(self.checkpoints[m]))
+            self.card_markdowns = {m: gui.add_markdown(card_markdown(self.checkpoints[m])) for m in MODES}
 
     def _add_keys(self, gui) -> None:
         def nudge(slider, sign: float):
@@ -215,6 +329,8 @@ class ControlPanel:
             slider.value = 0.0
 
     def toggle_pause(self) -> None:
+        if self.replaying:           # the live run stays paused until the replay is left
+            return
         self.paused = not self.paused
         self.actions.set_paused(self.paused)
         self.pause_button.label = "Resume" if self.paused else "Pause"

@@ -146,3 +146,66 @@ def _fmt(value) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
     return str(value).replace("|", "/")
+
+
+# --- the checkpoint picker: every *.pt under the --checkpoints folder -------------------------
+MAX_LISTED = 200          # a folder of training runs can hold thousands; the picker lists this many
+
+
+@dataclass
+class CheckpointFile:
+    """One *.pt file found under the checkpoints folder, probed once: the mode it holds, or why it
+    cannot be loaded at all."""
+    path: Path
+    label: str                       # the path relative to the folder
+    mode: str | None = None          # the policy's mode when it loaded
+    problem: str | None = None       # why it does not load (corrupt, not a policy, ...)
+
+    def problem_for(self, mode: str) -> str | None:
+        """Why this file cannot drive `mode` (None: it can)."""
+        if self.problem:
+            return self.problem
+        if self.mode != mode:
+            return f"holds a '{self.mode}' policy, not '{mode}'"
+        return None
+
+
+def _load_error(exc: Exception) -> str:
+    return str(exc) if str(exc) else type(exc).__name__
+
+
+def survey(directory: Path, limit: int = MAX_LISTED) -> list[CheckpointFile]:
+    """Every *.pt under `directory` (subfolders included), sorted by path, each probed by loading it."""
+    from ..learn.checkpoint import load_policy   # torch: imported only when serving
+
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    found = []
+    for path in sorted(p for p in directory.rglob("*.pt") if p.is_file())[:limit]:
+        entry = CheckpointFile(path, path.relative_to(directory).as_posix())
+        try:
+            entry.mode = load_policy(path).mode
+        except Exception as exc:  # noqa: BLE001 - a damaged file of any kind is listed, not fatal
+            entry.problem = f"could not be loaded: {_load_error(exc)}"
+        found.append(entry)
+    return found
+
+
+def load_file(mode: str, path: Path) -> ModeCheckpoint:
+    """Any checkpoint file as `mode`'s policy (the picker), with its model card (<file>.json) if
+    there is one; `problem` says why it cannot be used (unreadable, or another mode's policy)."""
+    from ..learn.checkpoint import load_policy
+
+    entry = ModeCheckpoint(mode, Path(path))
+    try:
+        policy = load_policy(entry.path)
+    except Exception as exc:  # noqa: BLE001
+        entry.problem = f"{entry.path.name} could not be loaded: {_load_error(exc)}"
+        return entry
+    if policy.mode != mode:
+        entry.problem = f"{entry.path.name} holds a '{policy.mode}' policy, not '{mode}'"
+        return entry
+    entry.policy = policy
+    entry.card, entry.card_problem = read_card(entry.card_path)
+    return entry

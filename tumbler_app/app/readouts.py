@@ -35,6 +35,7 @@ class LoopStatus:
     recoveries: int
     unstable_resets: int
     speed: float = 1.0                 # the target pacing, x real time
+    replay: str = ""                   # what a replay shows ("" when live)
 
 
 def _samples(r: StepReport) -> np.ndarray:
@@ -107,6 +108,26 @@ class Readouts:
     def add_events(self, events: list[Event]) -> None:
         self._events.extend(events)
 
+    def snapshot(self) -> tuple:
+        """The live history and last report, for a replay to put back (restore)."""
+        return list(self._rows), self.last
+
+    def restore(self, snapshot: tuple) -> None:
+        rows, self.last = snapshot
+        self._rows.clear()
+        self._rows.extend(rows)
+
+    def show_replay(self, reports: list[StepReport]) -> None:
+        """Numbers and charts as they were at the last of `reports` (a replay's frame)."""
+        self._rows.clear()
+        self._rows.extend(_samples(r) for r in reports[-self._rows.maxlen:])
+        if reports:
+            self.last = reports[-1]
+
+    @property
+    def history_steps(self) -> int:
+        return int(self._rows.maxlen)
+
     def clear_history(self) -> None:
         """After a terrain change the old curves belong to another world."""
         self._rows.clear()
@@ -129,6 +150,8 @@ class Readouts:
         r = self.last
         mode = MODE_LABELS.get(r.mode, r.mode) if r else "—"
         run = "**paused**" if s.paused else f"speed ×{s.speed:g} (actual ×{s.real_time_factor:.2f})"
+        if s.replay:
+            run = f"**REPLAY** {s.replay} · live paused"
         return (f"**{mode}** · {_stance(r)} · {s.terrain}  \n"
                 f"{run} · {s.frame_rate:.0f} fps · falls {s.falls} · recoveries {s.recoveries}"
                 + (f" · unstable resets {s.unstable_resets}" if s.unstable_resets else "")

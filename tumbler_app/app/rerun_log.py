@@ -214,7 +214,10 @@ class RerunLogger:
         self.rec.set_time("sim_time", duration=e.sim_time)
         self.rec.log("events", rr.TextLog(f"[{e.kind}] {e.text}", level=EVENT_LEVELS.get(e.kind, "INFO")))
         if e.kind == "push" and "at" in e.data:
-            kick = np.array([*e.data["velocity_after"], 0.0]) - np.array([*e.data["velocity_before"], 0.0])
+            if "kick" in e.data:       # a click push: a force over 0.1 s, its intended kick
+                kick = np.array([*e.data["kick"][:2], 0.0])
+            else:
+                kick = np.array([*e.data["velocity_after"], 0.0]) - np.array([*e.data["velocity_before"], 0.0])
             self.rec.log("world/pushes", rr.Arrows3D(origins=[np.asarray(e.data["at"]) - 0.5 * kick],
                                                      vectors=[0.5 * kick], colors=[(220, 30, 30)]))
 

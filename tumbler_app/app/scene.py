@@ -20,6 +20,13 @@ from .geometry import geom_rgba, heightfield_mesh, robot_meshes
 TRUTH_RGB = (30, 120, 255)
 ESTIMATE_RGB = (255, 140, 0)
 VELOCITY_ARROW_SECONDS = 0.5     # a velocity arrow is the distance travelled in half a second
+PUSH_RGB = (220, 30, 30)
+FOOT_FORCE_RGB = (40, 170, 60)
+SUPPORT_RGB = (230, 190, 20)
+FOOT_FORCE_M_PER_N = 0.004       # a contact-force arrow is 4 mm per newton (a quarter of the weight: ~0.13 m)
+LOADED_N = 1.0                   # a foot carrying more than this is in the support polygon
+PUSH_ARROW_S = 1.5               # a click push's arrow stays this long (wall clock)
+PUSH_ARROW_M_PER_MPS = 0.2       # its length per m/s of push, ending at the point pushed
 FOCUS = np.array([0.0, 0.0, 0.3])            # where every camera looks: the (shifted) robot
 CAMERA_OFFSET = np.array([0.9, -1.3, 0.45])   # initial view: from the front right, a little above
 PAN_TOLERANCE_M = 0.01
@@ -39,6 +46,32 @@ class BalanceMarkers:
     com_cop_estimate: np.ndarray
     velocity_true: np.ndarray
     velocity_estimate: np.ndarray
+    feet_pos: np.ndarray | None = None      # (4, 3) world, where each foot's ground force acts
+    feet_force: np.ndarray | None = None    # (4,) ground normal force per foot (N)
+
+
+def convex_hull_2d(points: np.ndarray) -> np.ndarray:
+    """Indices of the convex hull of (N, 2) points, counter-clockwise (Andrew's monotone chain);
+    one or two indices for one point or a segment."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    order = sorted(range(len(pts)), key=lambda i: (pts[i, 0], pts[i, 1]))
+    if len(order) <= 2:
+        return np.array(order, dtype=int)
+
+    def cross(o, a, b):
+        return (pts[a, 0] - pts[o, 0]) * (pts[b, 1] - pts[o, 1]) - (pts[a, 1] - pts[o, 1]) * (pts[b, 0] - pts[o, 0])
+
+    def chain(indices):
+        out = []
+        for i in indices:
+            while len(out) >= 2 and cross(out[-2], out[-1], i) <= 1e-12:
+                out.pop()
+            out.append(i)
+        return out
+
+    lower, upper = chain(order), chain(order[::-1])
+    hull = lower[:-1] + upper[:-1]
+    return np.array(hull if hull else order[:1], dtype=int)
 
 
 def _finite(*arrays: np.ndarray) -> bool:
@@ -51,11 +84,15 @@ class RobotScene:
     def __init__(self, server: viser.ViserServer, model: mujoco.MjModel, see_through: bool = True):
         self.server = server
         self.show_velocity = True
+        self.show_foot_forces = False
+        self.show_support = False
+        self.show_cop = True
         self.follow = True
         self._see_through = see_through
         self._groups: list = []
         self._body_frames: dict[int, viser.FrameHandle] = {}
         self._meshes: list = []
+        self._push_until = 0.0
         server.scene.set_up_direction("+z")
         server.initial_camera.look_at = FOCUS
         server.initial_camera.position = FOCUS + CAMERA_OFFSET
@@ -135,6 +172,16 @@ class RobotScene:
         self._velocity_arrows = scene.add_arrows(
             "/world/markers/velocity", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
             shaft_radius=0.004, head_radius=0.012, head_length=0.03)
+        self._push_arrow = scene.add_arrows(
+            "/world/markers/push", np.zeros((1, 2, 3), dtype=np.float32), np.array([PUSH_RGB]),
+            shaft_radius=0.01, head_radius=0.025, head_length=0.05, visible=False)
+        self._push_until = 0.0
+        self._foot_arrows = scene.add_arrows(
+            "/world/markers/foot_forces", np.zeros((1, 2, 3), dtype=np.float32), np.array([FOOT_FORCE_RGB]),
+            shaft_radius=0.006, head_radius=0.016, head_length=0.03, visible=False)
+        self._support = scene.add_line_segments(
+            "/world/markers/support_polygon", np.zeros((1, 2, 3), dtype=np.float32), SUPPORT_RGB,
+            thickness=0.008, visible=False)
 
     def _opacity(self, base: float) -> float | None:
         # See-through bodies keep the CoM marker inside the trunk visible.
@@ -146,6 +193,29 @@ class RobotScene:
         for handle, base in self._meshes:
             handle.opacity = self._opacity(base)
 
+    @property
+    def world_shift(self) -> np.ndarray:
+        """Where the drawn world sits relative to the simulation's: viser = simulation + shift."""
+        return np.asarray(self._world.position, dtype=float).copy()
+
+    def to_simulation(self, viser_point) -> np.ndarray:
+        """A point in viser's world coordinates (e.g. a click ray's origin) in simulation coordinates."""
+        return np.asarray(viser_point, dtype=float).reshape(3) - self.world_shift
+
+    def show_push(self, point: np.ndarray, kick: np.ndarray) -> None:
+        """An arrow ending at the pushed point (simulation coordinates) along the kick (m/s, world)."""
+        point = np.asarray(point, dtype=float).reshape(3)
+        length = PUSH_ARROW_M_PER_MPS * max(float(np.linalg.norm(kick)), 0.5)
+        direction = np.asarray(kick, dtype=float).reshape(-1)
+        direction = np.array([*direction[:2], 0.0]) / max(float(np.linalg.norm(direction[:2])), 1e-9)
+        self._push_arrow.points = np.array([[point - length * direction, point]], dtype=np.float32)
+        self._push_arrow.visible = True
+        self._push_until = time.monotonic() + PUSH_ARROW_S
+
+    @property
+    def push_arrow_visible(self) -> bool:
+        return bool(self._push_arrow.visible)
+
     # --- per frame ------------------------------------------------------------------------
     def update(self, data: mujoco.MjData, markers: BalanceMarkers | None) -> None:
         """Pose every body and marker; call inside `server.atomic()` so a frame lands whole."""
@@ -154,13 +224,15 @@ class RobotScene:
             frame.wxyz = data.xquat[body]
         if markers is not None:
             self._update_markers(markers)
+        if self._push_arrow.visible and time.monotonic() > self._push_until:
+            self._push_arrow.visible = False
 
     def _update_markers(self, m: BalanceMarkers) -> None:
         self._com.visible = _finite(m.com)
         if self._com.visible:
             self._com.position = m.com
         has_cop = m.has_cop and _finite(m.cop, m.com_cop_true)
-        self._cop.visible = has_cop
+        self._cop.visible = has_cop and self.show_cop
         self._com_cop_arrows.visible = has_cop
         self._com_estimate.visible = has_cop and _finite(m.com_cop_estimate)
         if has_cop:
@@ -173,6 +245,34 @@ class RobotScene:
         if show_velocity:
             s = VELOCITY_ARROW_SECONDS
             self._set_pair(self._velocity_arrows, m.com, s * m.velocity_true, s * m.velocity_estimate)
+        self._update_feet(m)
+
+    def _update_feet(self, m: BalanceMarkers) -> None:
+        """Contact-force arrows up from each loaded foot and the support polygon (the convex hull
+        of the loaded feet, drawn at their contact points)."""
+        have = m.feet_pos is not None and m.feet_force is not None
+        loaded = np.zeros(0, dtype=int)
+        if have:
+            pos, force = np.asarray(m.feet_pos, float).reshape(-1, 3), np.asarray(m.feet_force, float).reshape(-1)
+            ok = np.isfinite(force) & np.all(np.isfinite(pos), axis=1)
+            loaded = np.flatnonzero(ok & (force > LOADED_N))
+        show_arrows = self.show_foot_forces and len(loaded) > 0
+        self._foot_arrows.visible = show_arrows
+        if show_arrows:
+            starts = pos[loaded]
+            ends = starts + np.outer(FOOT_FORCE_M_PER_N * force[loaded], [0.0, 0.0, 1.0])
+            if len(self._foot_arrows.points) != len(loaded):
+                self._foot_arrows.colors = np.tile(np.array(FOOT_FORCE_RGB, dtype=np.uint8), (len(loaded), 1))
+            self._foot_arrows.points = np.stack([starts, ends], axis=1).astype(np.float32)
+        show_support = self.show_support and len(loaded) >= 2
+        self._support.visible = show_support
+        if show_support:
+            corners = pos[loaded][convex_hull_2d(pos[loaded][:, :2])] + np.array([0.0, 0.0, 0.003])
+            loop = corners if len(corners) == 2 else np.concatenate([corners, corners[:1]])
+            segments = np.stack([loop[:-1], loop[1:]], axis=1).astype(np.float32)
+            # the colour stays the one uniform RGB it was made with: viser 1.1.1 draws per-vertex
+            # line colours white (seen in headless Chromium), a uniform one as given
+            self._support.points = segments
 
     @staticmethod
     def _set_pair(arrows, start: np.ndarray, truth: np.ndarray, estimate: np.ndarray) -> None:

@@ -21,6 +21,9 @@ from ..sim.observations import COMMAND_SCALE, OBS_DIM
 from .scene import BalanceMarkers
 
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
+# A click push is a force at the clicked point for this many control steps (0.1 s), sized so the
+# impulse gives the whole robot the push slider's velocity change.
+CLICK_PUSH_STEPS = 5
 QUAD_RESET_HEIGHT = 0.34       # base height of the authors' quadruped reset (m)
 # A bipedal robot lying fallen hands over to the quad policy to get up (sim/getup.py); one still
 # lying after the recovery suite's 10 s window is put back on its feet rather than left there.
@@ -53,6 +56,15 @@ class Event:
     step: int
     sim_time: float
     data: dict = field(default_factory=dict)
+
+
+@dataclass
+class ForcePush:
+    """A click push in progress: a world-frame force at a point fixed on one body."""
+    body: int
+    local_point: np.ndarray      # body frame
+    force: np.ndarray            # world frame (N)
+    steps_left: int
 
 
 @dataclass
@@ -97,6 +109,7 @@ class LiveSimulation:
         self._via_quad = None            # (target mode, sim time to switch) of a hind <-> front switch
         self._getup = None               # GetUpHandover of the bipedal mode in use, or being got up for
         self._getting_up_for = None      # the bipedal mode the quad policy is getting the robot up for
+        self._force_push = None          # ForcePush acting on the robot (a click push), or None
         self._build(terrain)
         self.reset("start")
 
@@ -106,6 +119,7 @@ class LiveSimulation:
         rears up from there."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
+        self._force_push = None
         position, quat = place_on_ground(self.ground, np.zeros(1), np.zeros(1), QUAD_RESET_HEIGHT,
                                          np.array([[1.0, 0.0, 0.0, 0.0]]))
         d.qpos[0:3], d.qpos[3:7] = position[0], quat[0]
@@ -164,6 +178,14 @@ class LiveSimulation:
         self._emit("mode", f"mode {previous} -> {mode}{via}", previous=previous, mode=mode,
                    on_the_way_to=on_the_way_to)
 
+    def replace_policy(self, mode: str, policy, name: str) -> None:
+        """Another checkpoint for `mode` (the picker); in use at once if `mode` is driving, with the
+        robot's state and the controller's history carried over as for a mode switch."""
+        self.policies[mode] = policy
+        if self.mode == mode:
+            self.controller.set_policy(policy)
+        self._emit("checkpoint", f"{mode} policy now {name}", mode=mode, file=name)
+
     def set_terrain(self, terrain: str) -> None:
         if terrain == self.terrain:
             return
@@ -190,6 +212,70 @@ class LiveSimulation:
                    velocity_before=before.tolist(), velocity_after=after.tolist(),
                    at=self.data.xpos[self.trunk_id].tolist())
 
+    def ray_hit(self, origin, direction) -> tuple[int, np.ndarray] | None:
+        """(body id, world point) where a ray in simulation coordinates first meets the robot, or
+        None when it misses the robot or the ground is in the way.  Only robot geoms count."""
+        m, d = self.model, self.data
+        pnt = np.asarray(origin, dtype=np.float64).reshape(3)
+        vec = np.asarray(direction, dtype=np.float64).reshape(3)
+        norm = np.linalg.norm(vec)
+        if not (np.isfinite(pnt).all() and np.isfinite(norm)) or norm < 1e-9:
+            return None
+        vec = vec / norm
+        geom = np.zeros(1, np.int32)
+        # flg_static=0 and bodyexclude=0 (the world body): the ground is never a hit
+        dist = mujoco.mj_ray(m, d, pnt, vec, None, 0, 0, geom)
+        if dist < 0 or geom[0] < 0 or m.geom_bodyid[geom[0]] == 0:
+            return None
+        ground_geom = np.zeros(1, np.int32)
+        ground = mujoco.mj_ray(m, d, pnt, vec, None, 1, -1, ground_geom)
+        if ground >= 0 and ground_geom[0] >= 0 and m.geom_bodyid[ground_geom[0]] == 0 and ground < dist - 1e-9:
+            return None                  # the robot is behind the ground (a hill) from here
+        return int(m.geom_bodyid[geom[0]]), pnt + dist * vec
+
+    def push_at(self, body: int, point_world, direction_xy, magnitude: float) -> None:
+        """Push the robot at a point on one body: a horizontal force for CLICK_PUSH_STEPS control
+        steps whose impulse equals robot mass x magnitude (m/s), so the robot as a whole picks up
+        about that velocity change; off the centre of mass it also turns the robot."""
+        direction = np.asarray(direction_xy, dtype=float).reshape(-1)[:2]
+        norm = np.linalg.norm(direction)
+        if not np.isfinite(norm) or norm < 1e-9:
+            raise ValueError("push direction must be a non-zero finite vector")
+        m, d = self.model, self.data
+        if not 0 < int(body) < m.nbody:
+            raise ValueError(f"body {body} is not a robot body")
+        world = direction / norm
+        magnitude = float(np.clip(np.nan_to_num(magnitude), 0.0, PUSH_MAX))
+        duration = CLICK_PUSH_STEPS * CONTROL_DT
+        force = np.array([world[0], world[1], 0.0]) * self.robot_mass * magnitude / duration
+        point = np.asarray(point_world, dtype=float).reshape(3)
+        rot = d.xmat[body].reshape(3, 3)
+        local = rot.T @ (point - d.xpos[body])   # the point rides with the body while the force acts
+        self._force_push = ForcePush(int(body), local, force, CLICK_PUSH_STEPS)
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(body)) or f"body{body}"
+        before = d.qvel[:2].copy()
+        self._emit("push", f"push {magnitude:.1f} m/s at the {name} towards ({world[0]:+.2f}, {world[1]:+.2f})",
+                   direction_world=world.tolist(), magnitude=magnitude, at=point.tolist(), body=name,
+                   force_n=float(np.linalg.norm(force)), duration_s=duration, via="click",
+                   velocity_before=before.tolist(), kick=(magnitude * world).tolist())
+
+    @property
+    def robot_mass(self) -> float:
+        return float(self.model.body_mass[1:].sum())
+
+    def _apply_force_push(self) -> None:
+        """qfrc_applied for this control step: the active click push's force at its point (mj_applyFT,
+        recomputed each step as the body moves), zero once the push is over."""
+        push, d = self._force_push, self.data
+        d.qfrc_applied[:] = 0.0
+        if push is None:
+            return
+        point = d.xpos[push.body] + d.xmat[push.body].reshape(3, 3) @ push.local_point
+        mujoco.mj_applyFT(self.model, d, push.force, np.zeros(3), point, push.body, d.qfrc_applied)
+        push.steps_left -= 1
+        if push.steps_left <= 0:
+            self._force_push = None
+
     # --- one control step -----------------------------------------------------------------
     def step(self, command) -> StepReport:
         command = clamp_command(command, self.mode)
@@ -200,6 +286,8 @@ class LiveSimulation:
         rot = self.base_rotation()
         joint_pos = d.qpos[self.index.qpos_adr].copy()
         poses = d.xpos[1:].copy(), d.xquat[1:].copy()      # the pose the controller observed
+        if self._force_push is not None or d.qfrc_applied.any():
+            self._apply_force_push()
         mujoco.mj_step(m, d, self.controller.substeps)
         self.step_count += 1
         self.sim_time += CONTROL_DT
@@ -308,7 +396,9 @@ class LiveSimulation:
         markers = BalanceMarkers(
             has_cop=bool(np.any(truth.feet_contact)), com=np.asarray(truth.com, float), cop=np.asarray(truth.cop, float),
             com_cop_true=np.asarray(truth.com_cop_world, float), com_cop_estimate=c_est_world,
-            velocity_true=rot @ np.asarray(truth.body_velocity, float), velocity_estimate=rot @ v_est)
+            velocity_true=rot @ np.asarray(truth.body_velocity, float), velocity_estimate=rot @ v_est,
+            feet_pos=np.asarray(truth.feet_pos, float).copy(),
+            feet_force=np.asarray(truth.feet_force, float).copy())
         return StepReport(
             step=self.step_count, sim_time=self.sim_time, mode=self.mode, command=command,
             controller_command=newest[6:9] / COMMAND_SCALE, action=np.asarray(out.action, float).copy(),
