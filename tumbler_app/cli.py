@@ -1,4 +1,4 @@
-"""`tumbler serve | train | eval | bench | export | ablations | report | ship`.  Each subcommand lives in its own module;
+"""`tumbler serve | train | eval | bench | export | ablations | report | soak | ship`.  Each subcommand lives in its own module;
 this file only parses and dispatches, importing the heavy parts lazily."""
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ COMMANDS = (
      "train and ship the ablation checkpoints (equal budget per variant and seed)"),
     ("report", "tumbler_app.eval.report", "add_report_args", "run_report",
      "docs/results.md and the README's results table, from the model cards and static/results"),
+    ("soak", "tumbler_app.app.soak", "add_soak_args", "run_soak",
+     "the server under load: headless Chromium tabs using every control, RSS / rtf / fps sampled"),
     ("ship", "tumbler_app.learn.ship", "add_ship_args", "run_ship", "copy a training checkpoint to checkpoints/ with a model card"),
 )
 

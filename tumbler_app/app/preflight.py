@@ -52,3 +52,10 @@ def check_writable_file(path: Path, what: str) -> None:
             pass
     except OSError as exc:
         raise PreflightError(f"cannot write {what} into {path.parent}: {exc.strerror or exc}") from None
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

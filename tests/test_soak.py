@@ -1,0 +1,33 @@
+"""`tumbler soak` as CI runs it: 2 headless Chromium clients for 2 minutes using every control;
+no crash, no server exception, real time held, no memory growth."""
+import json
+from pathlib import Path
+
+import pytest
+
+from tumbler_app.cli import main
+
+pytestmark = pytest.mark.browser
+
+
+def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints, capsys):
+    from conftest import CHROMIUM
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"{CHROMIUM} not installed")
+    out = tmp_path / "soak.json"
+    code = main(["soak", "--clients", "2", "--minutes", "2", "--sample-s", "30", "--rerun", "file",
+                 "--checkpoints", str(untrained_checkpoints), "--json", str(out)])
+    assert code == 0
+    result = json.loads(out.read_text())
+    assert out.with_suffix(".png").stat().st_size > 5_000
+    assert len(result["samples"]) >= 4 and result["actions"] >= 40
+    assert result["server_exceptions"] == 0, result["exception_messages"]
+    assert result["errors"] == 0, result["error_messages"]
+    assert result["rtf_min"] >= 0.9, result["samples"]
+    assert result["rss_slope_mb_per_min"] < 5.0, result["samples"]
+
+
+@pytest.mark.parametrize("argv", [["--clients", "0"], ["--minutes", "-1"]])
+def test_bad_values_are_refused(argv, capsys):
+    assert main(["soak", *argv]) == 2
+    assert "must be positive" in capsys.readouterr().err
