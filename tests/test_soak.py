@@ -1,6 +1,8 @@
 """`tumbler soak` as CI runs it: 2 headless Chromium clients for 2 minutes using every control;
 no crash, no server exception, real time held, no memory growth."""
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -8,16 +10,19 @@ import pytest
 from tumbler_app.cli import main
 
 pytestmark = pytest.mark.browser
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints, capsys):
+def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints):
     from conftest import CHROMIUM
     if not Path(CHROMIUM).exists():
         pytest.skip(f"{CHROMIUM} not installed")
     out = tmp_path / "soak.json"
-    code = main(["soak", "--clients", "2", "--minutes", "2", "--sample-s", "30", "--rerun", "file",
-                 "--checkpoints", str(untrained_checkpoints), "--json", str(out)])
-    assert code == 0
+    # its own process: the browser tests' Playwright session must not share this one's event loop
+    done = subprocess.run([sys.executable, "-m", "tumbler_app.cli", "soak", "--clients", "2", "--minutes", "2",
+                           "--sample-s", "30", "--rerun", "file", "--checkpoints", str(untrained_checkpoints),
+                           "--json", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     result = json.loads(out.read_text())
     assert out.with_suffix(".png").stat().st_size > 5_000
     assert len(result["samples"]) >= 4 and result["actions"] >= 40
