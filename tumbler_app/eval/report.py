@@ -30,11 +30,15 @@ def _f(x, digits=2) -> str:
 
 
 def _cards(folder: Path) -> dict:
+    """name -> card: each mode's shipped file, then the other files of that mode that carry
+    measured figures (e.g. hind-robust), so every shipped figure has a row."""
     cards = {}
     for mode in MODE_NAMES:
-        path = folder / f"{mode}.json"
-        if path.is_file():
-            cards[mode] = json.loads(path.read_text())
+        for path in [folder / f"{mode}.json", *sorted(folder.glob(f"{mode}-*.json"))]:
+            if path.is_file():
+                card = json.loads(path.read_text())
+                if path.stem == mode or card.get("eval"):
+                    cards[path.stem] = card
     return cards
 
 
@@ -51,7 +55,7 @@ def _transitions(card: dict) -> str:
     per_seed = list(ev.get("transitions_300_agents", {}).get("rates", {}).values()) or \
         [ev.get("transitions", {}).get("rates", {})]
     mode = card.get("mode")
-    names = sorted({k for rates in per_seed for k in rates if mode in k.split("->")})
+    names = sorted({k for rates in per_seed if rates for k in rates if mode in k.split("->")})
     if not names:
         return "–"
     return ", ".join(f"{k} {min(r[k] for r in per_seed if k in r):.2f}" for k in names)
@@ -68,7 +72,7 @@ def _recovery(card: dict) -> str:
 
 
 def readme_table(cards: dict) -> str:
-    rows = ["| mode | survival (upright) | transitions (worst over seeds) | recovery from falls | paper suite at step "
+    rows = ["| file | survival (upright) | transitions (worst over seeds) | recovery from falls | paper suite at step "
             "1000: plane / slope20 / uneven4 / uneven8 | robustness (worst condition) |",
             "| --- | --- | --- | --- | --- | --- |"]
     for mode, card in cards.items():
@@ -108,7 +112,7 @@ def results_markdown(cards: dict, results: Path) -> str:
                 cells.append("–")
                 continue
             last = list(r["success_mean"])[-1]
-            bar = PAPER_BARS.get(mode, {}).get(t)
+            bar = PAPER_BARS.get(card.get("mode", mode), {}).get(t)
             cells.append(f"{r['success_mean'][last]:.2f} ± {r['success_std'][last]:.2f}"
                          + (f" [{bar:.2f}]" if bar is not None else ""))
         out.append(f"| {mode} | {paper['agents']} x {paper['repeats']} | " + " | ".join(cells) + " |")
