@@ -42,11 +42,16 @@ def _cards(folder: Path) -> dict:
     return cards
 
 
+def _last_step(terrain_result: dict) -> str:
+    """The final checkpoint step's key (cards store keys sorted as text: "1000" < "200")."""
+    return max(terrain_result["success_mean"], key=int)
+
+
 def _paper_last(card: dict, terrain: str):
     t = card.get("eval", {}).get("paper", {}).get("terrains", {}).get(terrain)
     if not t:
         return None
-    return list(t["success_mean"].values())[-1]
+    return t["success_mean"][_last_step(t)]
 
 
 def _transitions(card: dict) -> str:
@@ -111,7 +116,7 @@ def results_markdown(cards: dict, results: Path) -> str:
             if r is None:
                 cells.append("–")
                 continue
-            last = list(r["success_mean"])[-1]
+            last = _last_step(r)
             bar = PAPER_BARS.get(card.get("mode", mode), {}).get(t)
             cells.append(f"{r['success_mean'][last]:.2f} ± {r['success_std'][last]:.2f}"
                          + (f" [{bar:.2f}]" if bar is not None else ""))
