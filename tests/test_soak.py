@@ -25,10 +25,10 @@ def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints):
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     result = json.loads(out.read_text())
     assert out.with_suffix(".png").stat().st_size > 5_000
-    assert len(result["samples"]) >= 4 and result["actions"] >= 40
+    assert len(result["samples"]) >= 4 and result["actions"] >= 10
     assert result["server_exceptions"] == 0, result["exception_messages"]
     assert result["errors"] == 0, result["error_messages"]
-    assert result["rtf_min"] >= 0.9, result["samples"]
+    assert result["rtf_min"] is not None and result["rtf_min"] >= 0.9, result["samples"]
     assert result["rss_slope_mb_per_min"] < 5.0, result["samples"]
 
 

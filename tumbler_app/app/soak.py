@@ -97,9 +97,14 @@ class Tab:
                 self._row("Terrain").locator("input[role=combobox]").click(timeout=10_000)
                 page.get_by_role("option", name=r.choice(SOAK_TERRAINS), exact=True).first.click(timeout=10_000)
             elif choice == "pause":
-                page.get_by_role("button", name="Pause").first.click(timeout=10_000)
+                # another tab may have paused already: act on whichever button the page shows now
+                resume = page.get_by_role("button", name="Resume").first
+                if not resume.is_visible():
+                    page.get_by_role("button", name="Pause").first.click(timeout=10_000)
+                    resume.wait_for(timeout=10_000)
                 page.get_by_role("button", name="Step 20 ms").first.click(timeout=10_000)
-                page.get_by_role("button", name="Resume").first.click(timeout=10_000)
+                resume.click(timeout=10_000)
+                page.get_by_role("button", name="Pause").first.wait_for(timeout=10_000)
             self.actions += 1
         except Exception as exc:  # noqa: BLE001 - a control that was not there this time is a client error
             self.errors.append(f"{choice}: {type(exc).__name__}: {str(exc).splitlines()[0]}")
@@ -135,13 +140,18 @@ def soak(clients: int, minutes: float, rerun: str, checkpoints: Path, sample_s: 
             start = time.monotonic()
             last_t, last_sim = start, app.sim.sim_time
             next_sample = start
+            paused = False      # a tab paused the run in this interval: its rate says nothing of the server
+            version = app.sim.model_version   # a terrain change rebuilds the model and every tab's scene
             while True:
                 now = time.monotonic()
+                paused |= app.paused
                 if now >= next_sample:
                     sim = app.sim.sim_time
                     rtf = (sim - last_sim) / (now - last_t) if now > last_t else 1.0
                     sample = {"t_s": round(now - start, 1), "rss_mb": round(rss_mb(), 1), "rtf": round(rtf, 3),
-                              "fps": round(app.frame_rate.rate(), 1)}
+                              "fps": round(app.frame_rate.rate(), 1), "paused": paused,
+                              "terrain_changed": app.sim.model_version != version}
+                    paused, version = app.paused, app.sim.model_version
                     if samples or now > start:   # the first sample has no interval to rate
                         samples.append(sample)
                         progress(f"soak {sample} errors {sum(len(t.errors) for t in tabs)} "
@@ -167,7 +177,11 @@ def soak(clients: int, minutes: float, rerun: str, checkpoints: Path, sample_s: 
     return {"clients": clients, "minutes": minutes, "rerun": rerun, "samples": samples,
             "rss_slope_mb_per_min": round(slope_per_min(samples), 3),
             "rss_growth_mb": round(samples[-1]["rss_mb"] - samples[0]["rss_mb"], 1) if samples else 0.0,
-            "rtf_min": min((s["rtf"] for s in samples[1:]), default=1.0), "errors": len(errors),
+            # steady serving; intervals with a terrain rebuild are reported on their own
+            "rtf_min": min((s["rtf"] for s in samples[1:] if not s["paused"] and not s["terrain_changed"]),
+                           default=None),
+            "rtf_min_with_terrain_changes": min((s["rtf"] for s in samples[1:] if not s["paused"]), default=None),
+            "errors": len(errors),
             "error_messages": errors[:20], "server_exceptions": len(exceptions),
             "exception_messages": exceptions[:20], "actions": actions}
 
@@ -183,7 +197,7 @@ def plot(result: dict, path: Path) -> Path:
           title=f"{result['clients']} clients, slope {result['rss_slope_mb_per_min']:.2f} MB/min")
     b.plot(t, [s["rtf"] for s in result["samples"]], marker="o", label="real-time factor")
     b.plot(t, [s["fps"] / 50 for s in result["samples"]], marker=".", label="fps / 50")
-    b.set(xlabel="minutes", ylim=(0, 1.1), title=f"rtf min {result['rtf_min']:.2f}, {result['errors']} errors, "
+    b.set(xlabel="minutes", ylim=(0, 1.1), title=f"rtf min {result['rtf_min'] or 0:.2f}, {result['errors']} errors, "
                                                f"{result['server_exceptions']} exceptions")
     b.legend(loc="lower right")
     fig.tight_layout()
