@@ -97,7 +97,7 @@ def run_eval(args) -> int:
         pols = {m: _load(str(Path(args.checkpoints) / f"{m}.pt"), m) for m in MODE_NAMES
                 if (Path(args.checkpoints) / f"{m}.pt").exists()}
         result = survival.transitions(pols, args.agents, args.seed)
-        result["missing"] = sorted({"quad", "hind", "front"} - set(pols))
+        result["missing"] = sorted(set(MODE_NAMES) - set(pols))
     elif args.suite == "comedown":
         if args.mode != "quad":
             raise ValueError("--suite comedown measures the quad policy coming down from bipedal stances; "
