@@ -177,6 +177,19 @@ def test_mixed_precision_update_runs():
     assert all(p.dtype == torch.float32 for p in alg.actor.parameters())
 
 
+
+def test_auto_precision_takes_bf16_only_from_a_cpu_with_native_bf16():
+    from tumbler_app.learn.config import cpu_has_fast_bf16, resolve_precision
+    amd = "processor\t: 0\nflags\t\t: fpu sse sse2 avx avx2 fma\n"
+    sapphire = "processor\t: 0\nflags\t\t: fpu avx2 avx512f avx512_bf16 amx_bf16 amx_tile\n"
+    assert not cpu_has_fast_bf16(amd)
+    assert cpu_has_fast_bf16(sapphire)
+    assert resolve_precision("fp32") == "fp32" and resolve_precision("bf16") == "bf16"
+    assert resolve_precision("auto") == ("bf16" if cpu_has_fast_bf16() else "fp32")
+    with pytest.raises(ValueError, match="unknown precision"):
+        resolve_precision("fp8")
+
+
 # ---------------------------------------------------------------- checkpoints
 
 def saved_policy(tmp_path, ablation="none"):

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ..sim.modes import MODE_NAMES
+from .config import PRECISIONS
 from .ship import ship
 
 VARIANTS = {"tumbler": "none", "vanilla": "vanilla", "no-r3": "no-r3", "no-r5": "no-r5"}
@@ -31,7 +32,7 @@ def add_ablations_args(p) -> None:
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--runs", default="runs/ablation", help="training run folders")
     p.add_argument("--dest", default="checkpoints/ablation-350", help="where the shipped files go")
-    p.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
+    p.add_argument("--precision", default="auto", choices=PRECISIONS)
 
 
 def train_args(args, run_dir: Path, variant: str, seed: int) -> list:

@@ -14,6 +14,7 @@ import time
 import numpy as np
 import torch
 
+from tumbler_app.learn.config import PRECISIONS
 from tumbler_app.sim.env import EnvConfig, TumblerEnv
 from tumbler_app.sim.modes import MODE_NAMES
 
@@ -95,4 +96,5 @@ def add_bench_args(p) -> None:
                    help="profile a real short training run instead: seconds per iteration in physics, the rest "
                         "of the env step, the policy forward, rsl-rl's bookkeeping and the PPO update")
     p.add_argument("--iterations", type=int, default=3, help="--profile: iterations measured after one warm-up")
-    p.add_argument("--precision", choices=("fp32", "bf16"), default="bf16", help="--profile: network precision")
+    p.add_argument("--precision", choices=PRECISIONS, default="auto",
+                   help="--profile: network precision (auto: bf16 only where the hardware has it)")

@@ -20,7 +20,35 @@ def env_ablation(ablation: str) -> str:
     return "none" if ablation in LEARNER_ABLATIONS else ablation
 
 
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = ("auto", "fp32", "bf16")
+# CPU flags of native bfloat16 matmuls; without them torch emulates bf16, about 100x slower than
+# fp32 (docs/decisions.md, "Precision follows the CPU")
+_BF16_CPU_FLAGS = ("amx_bf16", "avx512_bf16")
+
+
+def cpu_has_fast_bf16(cpuinfo: str | None = None) -> bool:
+    if cpuinfo is None:
+        try:
+            cpuinfo = open("/proc/cpuinfo").read()
+        except OSError:
+            return False
+    flags = set()
+    for line in cpuinfo.splitlines():
+        if line.startswith("flags"):
+            flags.update(line.split(":", 1)[1].split())
+    return any(f in flags for f in _BF16_CPU_FLAGS)
+
+
+def resolve_precision(precision: str, device: str = "cpu") -> str:
+    """"auto": bf16 where the hardware runs it natively (AMX / AVX512-BF16 CPUs, bf16 GPUs), else fp32."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")
+    if precision != "auto":
+        return precision
+    if str(device).startswith("cuda"):
+        import torch
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if cpu_has_fast_bf16() else "fp32"
 
 # Entropy bonus.  Departure on two legs: at the authors' 0.01 the action noise did not narrow on a
 # robot balancing on two feet (docs/decisions.md, "Lower entropy bonus on two legs").

@@ -31,6 +31,8 @@ from rsl_rl.algorithms import PPO
 from tumbler_app.learn.networks import keep_output_layer_fp32
 from tumbler_app.learn.symmetry import Mirror, mirror_loss
 
+MIRROR_SHARE = 0.25     # share of each minibatch that the mirror loss is computed on
+
 
 def combine_losses(policy_loss: torch.Tensor, reg_loss: torch.Tensor | None, beta: float) -> torch.Tensor:
     """Eq. 16.  Without an estimator (vanilla ablation) the loss is plain PPO."""
@@ -66,6 +68,7 @@ class TumblerPPO(PPO):
                 if net is not None:
                     keep_output_layer_fp32(net)
         self.last_update_s = 0.0
+        self._epoch = 0         # of the update in progress (the mirror loss's slice)
 
     def _autocast(self):
         if not self.use_mixed_precision:
@@ -86,6 +89,7 @@ class TumblerPPO(PPO):
         sums: dict[str, torch.Tensor] = {}
         num_updates = 0
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
+            self._epoch = num_updates // self.num_mini_batches
             with self._autocast():
                 losses = self._minibatch_losses(batch)
             loss = combine_losses(losses["policy"], losses.get("estimator"), self.beta)
@@ -129,8 +133,14 @@ class TumblerPPO(PPO):
         if estimator is not None:
             losses.update(estimator)
         if self.mirror is not None:
+            # a quarter of the (shuffled) minibatch: an unbiased estimate of the same loss, at a
+            # quarter of the second forward and backward (docs/decisions.md, "Mirror loss on a quarter")
+            # the slice moves on each epoch, so every sample gets its turn
+            n = max(1, int(mean.shape[0] * MIRROR_SHARE))
+            start = (self._epoch % round(1 / MIRROR_SHARE)) * n
+            part = slice(start, start + n)
             # after estimator_losses: this second forward replaces the actor's last estimate
-            losses["mirror"] = mirror_loss(mean, self._mirrored_mean(batch.observations), self.mirror)
+            losses["mirror"] = mirror_loss(mean[part], self._mirrored_mean(batch.observations[part]), self.mirror)
             losses["policy"] = losses["policy"] + self.mirror_coef * losses["mirror"]
         return losses
 

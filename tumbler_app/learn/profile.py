@@ -33,14 +33,15 @@ def _timed(totals: dict, name: str, fn):
 
 
 def profile_training(mode: str = "hind", num_envs: int = 1024, iterations: int = 3, threads: int = 2,
-                     precision: str = "bf16") -> dict:
+                     precision: str = "auto") -> dict:
     """Seconds per iteration in each phase, averaged over `iterations` after one warm-up iteration."""
-    from .config import train_config
+    from .config import resolve_precision, train_config
     from .progress import read_history
     from .runner import TumblerRunner
     from .train import make_env
 
     torch.set_num_threads(threads)
+    precision = resolve_precision(precision)
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp)
         settings = {"mode": mode, "num_envs": num_envs, "terrain": "plane", "threads": threads,

@@ -7,7 +7,7 @@ import json
 import os
 from pathlib import Path
 
-from tumbler_app.learn.config import ENTROPY_COEF
+from tumbler_app.learn.config import ENTROPY_COEF, PRECISIONS
 from tumbler_app.learn.progress import read_progress
 from tumbler_app.learn.recipes import Recipe, Stage, as_dict, get_recipe, override
 from tumbler_app.learn.runner import list_checkpoints, newest_checkpoint
@@ -39,8 +39,9 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
     from tumbler_app.sim.env import EnvConfig
     if stage.iterations <= 0 or stage.num_envs <= 0:
         raise UsageError(f"stage {stage.name}: iterations and num_envs must be positive")
-    if stage.ppo.precision not in ("fp32", "bf16"):
-        raise UsageError(f"stage {stage.name}: precision must be fp32 or bf16, got {stage.ppo.precision!r}")
+    if stage.ppo.precision not in PRECISIONS:
+        raise UsageError(f"stage {stage.name}: precision must be one of {', '.join(PRECISIONS)}, "
+                         f"got {stage.ppo.precision!r}")
     if not 1e-6 <= stage.ppo.learning_rate <= 1e-2:
         raise UsageError(f"stage {stage.name}: learning_rate must lie in [1e-6, 1e-2]")
     env = {k: v for k, v in vars(stage.env).items() if v is not None and k not in ("handover_from", "bank_share")}

@@ -21,7 +21,8 @@ import torch
 
 from tumbler_app.learn import distributed
 from tumbler_app.learn.checkpoint import CheckpointError, plain_data, write_model_card
-from tumbler_app.learn.config import ABLATIONS, ENTROPY_COEF, MODES, PRECISIONS, env_ablation, train_config
+from tumbler_app.learn.config import (ABLATIONS, ENTROPY_COEF, MODES, PRECISIONS, env_ablation, resolve_precision,
+                                      train_config)
 from tumbler_app.learn.curves import plot_learning_curves
 from tumbler_app.learn.progress import read_history, read_progress
 from tumbler_app.learn.runner import TumblerRunner, list_checkpoints, newest_checkpoint
@@ -65,8 +66,8 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--beta", type=float, default=None, help="estimator loss weight in [0, 1] (default 0.5)")
     parser.add_argument("--terrain", default=None, help="training terrain (default plane)")
     parser.add_argument("--precision", choices=PRECISIONS, default=None,
-                        help="bf16: bfloat16 autocast for the networks, faster on CPUs with AMX/AVX512-BF16 "
-                             "(default fp32; a resumed run keeps its own unless given)")
+                        help="bf16: bfloat16 autocast for the networks, faster on CPUs with AMX/AVX512-BF16 and "
+                             "far slower without; auto (default) picks bf16 only where the hardware has it")
     parser.add_argument("--threads", type=int, default=None, help="CPU threads for physics and torch (default all)")
     parser.add_argument("--device", default="cpu",
                         help="torch device of the networks and PPO, e.g. cuda (physics always runs on the CPU)")
@@ -201,7 +202,8 @@ def resolve_settings(args: argparse.Namespace) -> dict:
                                  f"a resumed run keeps its settings")
         settings.update({k: stored[k] for k in FIXED_ON_RESUME})
         settings["iterations"] = given["iterations"] or stored["iterations"]
-        settings["precision"] = precision or stored.get("precision", "fp32")
+        # not the stored one: a run resumed on another machine takes that machine's precision
+        settings["precision"] = precision or "auto"
         # runs from before the option trained with the authors' 0.01
         settings["entropy_coef"] = entropy if entropy is not None else stored.get("entropy_coef", 0.01)
         settings["learning_rate"] = learning_rate or stored.get("learning_rate", 1e-3)
@@ -222,7 +224,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
             raise UsageError(f"--init {args.init}: no such file")
         settings.update({k: (given[k] if given[k] is not None else DEFAULTS[k]) for k in DEFAULTS})
         settings["mode"], settings["ablation"] = mode, ablation
-        settings["precision"] = precision or "fp32"
+        settings["precision"] = precision or "auto"
         settings["entropy_coef"] = entropy if entropy is not None else ENTROPY_COEF[mode]
         settings["learning_rate"] = learning_rate or 1e-3
         settings["mirror"] = mirror or 0.0
@@ -349,6 +351,7 @@ def _train(settings: dict) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     run_dir.mkdir(parents=True, exist_ok=True)
+    settings["precision"] = resolve_precision(settings["precision"], settings["device"])
     torch.set_num_threads(settings["threads"])
     start_iteration = 0
     if settings["resume"]:

@@ -35,7 +35,7 @@ class PPOStage:
     mirror: float = 0.0
     beta: float = 0.5
     action_std: float | None = None
-    precision: str = "bf16"
+    precision: str = "auto"          # learn/config.py resolve_precision: bf16 only where native
 
 
 @dataclass(frozen=True)
