@@ -16,6 +16,7 @@ import numpy as np
 import viser
 
 from ..sim.timing import CONTROL_DT
+from .compare import CompareError, CompareRobot, check_compare, same_point
 from .inbox import Inbox
 from .notices import Notifier
 from .pacing import RateMeter, RealTimeClock, check_speed, ticks_for
@@ -47,11 +48,13 @@ class PortInUse(RuntimeError):
 class TumblerApp:
     def __init__(self, checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str,
                  host: str = "127.0.0.1", port: int = 8080, rerun: RerunLogger | None = None,
-                 checkpoint_dir: Path | None = None):
+                 checkpoint_dir: Path | None = None, compare: ModeCheckpoint | None = None):
         self.checkpoints = checkpoints
         self.rerun = rerun or RerunLogger("off", "")
         policies = {m: e.policy for m, e in checkpoints.items() if e.available}
         self.sim = LiveSimulation(policies, mode, terrain)   # before the server: fail before binding
+        if compare is not None:
+            check_compare(compare, mode)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         if port != 0 and self.server.get_port() != port:
             # viser quietly takes the next free port; a user who asked for this one must know
@@ -69,8 +72,13 @@ class TumblerApp:
             Path(next(iter(checkpoints.values())).path).parent
         self.checkpoint_files = survey(self.checkpoint_dir)
         self.panel = ControlPanel(self.server, self.notifier, self._actions(), dict(checkpoints), mode, terrain,
-                                  self.checkpoint_files, self.checkpoint_dir)
+                                  self.checkpoint_files, self.checkpoint_dir,
+                                  compare=compare.path if compare is not None else None)
         self.scene = RobotScene(self.server, self.sim.model)
+        self.compare: CompareRobot | None = None       # side-by-side mode's second robot
+        self.compare_scene: RobotScene | None = None
+        self._compare_replay: Replay | None = None
+        self._compare_snapshot: LiveSnapshot | None = None
         self._model_version = self.sim.model_version
         self.speed = 1.0
         self._steps_per_tick = 1
@@ -92,6 +100,8 @@ class TumblerApp:
         self._replay_drawn = -1                # frame index last drawn / shown in the readouts
         self._replay_readout = -1
         self.server.scene.on_click()(self.on_scene_click)
+        if compare is not None:
+            self.set_compare(compare)
 
     @property
     def url(self) -> str:
@@ -103,7 +113,7 @@ class TumblerApp:
         live = self._live
         return PanelActions(
             push=lambda direction, strength: post("push", live(lambda: self._push(direction, strength))),
-            reset=lambda: post("reset", live(lambda: self.sim.reset("reset button"))),
+            reset=lambda: post("reset", live(self._reset)),
             set_mode=lambda mode: post(f"switch to {mode}", live(lambda: self._set_mode(mode))),
             set_terrain=lambda name: post(f"terrain {name}", live(lambda: self._set_terrain(name))),
             set_paused=self._set_paused,
@@ -115,7 +125,49 @@ class TumblerApp:
             replay_seek=lambda seconds: post("replay scrub", lambda: self.replay_seek(seconds)),
             leave_replay=lambda: post("leave replay", self.leave_replay),
             pick_checkpoint=self.pick_checkpoint,
+            set_compare=self.pick_compare,
         )
+
+    # --- side by side ---------------------------------------------------------------------
+    def pick_compare(self, path: Path | None) -> bool:
+        """The compare dropdown (viser thread): load the file here, then start side by side on the
+        loop; None ends it.  A file that does not load or drives another mode is refused."""
+        if path is None:
+            self.inbox.post("side by side off", self._live(lambda: self.set_compare(None)))
+            return True
+        entry = load_file(self.sim.mode, Path(path))
+        if not entry.available:
+            self.notifier.show("Compare refused", entry.problem, color="red", seconds=8.0)
+            self.inbox.post("compare back", lambda: self.panel.show_compare(
+                self.compare.entry.path if self.compare else None))
+            return False
+        self.inbox.post(f"compare with {entry.path.name}", self._live(lambda: self.set_compare(entry)))
+        return True
+
+    def set_compare(self, entry: ModeCheckpoint | None) -> None:
+        """Loop thread: a second robot beside the first (both start again from their reset), or
+        none.  The file must hold a policy of the mode the first robot drives."""
+        if self.compare_scene is not None:
+            self.compare_scene.remove()
+        self.compare, self.compare_scene = None, None
+        if entry is not None:
+            try:
+                check_compare(entry, self.sim.mode)
+            except CompareError as exc:
+                self.notifier.show("Compare refused", str(exc), color="red", seconds=8.0)
+                entry = None
+        if entry is not None:
+            self.compare = CompareRobot(entry, self.sim, self.panel._label(entry.path))
+            self.compare_scene = self.scene.twin(self.compare.sim.model)
+            self.compare_scene.set_see_through(self._see_through)
+            self.sim.reset("side by side")      # both start together
+        self.replay_buffer.clear()
+        self.panel.show_compare(entry.path if entry is not None else None)
+
+    def _reset(self) -> None:
+        self.sim.reset("reset button")
+        if self.compare is not None:
+            self.compare.sim.reset("reset button")
 
     def pick_checkpoint(self, mode: str, path: Path) -> bool:
         """The picker (viser thread): load the file here, off the loop, then swap it in on the loop.
@@ -149,6 +201,8 @@ class TumblerApp:
             angle = self.rng.uniform(-np.pi, np.pi)
             direction = np.array([np.cos(angle), np.sin(angle)])
         self.sim.push(direction, strength)
+        if self.compare is not None:     # the same kick in its own heading frame
+            self.compare.sim.push(direction, strength)
 
     def on_scene_click(self, event) -> None:
         """A click in the 3D view (viser thread): queue a push where its ray meets the robot, along
@@ -170,13 +224,24 @@ class TumblerApp:
         if not np.isfinite(length) or length < 1e-6 * max(float(np.linalg.norm(direction)), 1e-12):
             return False
         hit = self.sim.ray_hit(origin, direction)
+        twin = self.compare
+        twin_hit = twin.sim.ray_hit(origin, direction) if twin is not None else None
+        if twin_hit is not None and (hit is None or np.linalg.norm(twin_hit[1] - origin)
+                                     < np.linalg.norm(hit[1] - origin)):
+            # the compare robot was clicked: the first gets the same push at the same point
+            body, point = twin_hit
+            twin.sim.push_at(body, point, horizontal, strength)
+            self.sim.push_at(body, same_point(twin.sim, self.sim, body, point), horizontal, strength)
+            return True
         if hit is None:
             return False
         body, point = hit
         self.sim.push_at(body, point, horizontal, strength)    # its event shows the arrow (_handle)
+        if twin is not None:
+            twin.sim.push_at(body, same_point(self.sim, twin.sim, body, point), horizontal, strength)
         return True
 
-    def _show_push(self, event: Event) -> None:
+    def _show_push(self, event: Event, scene: RobotScene | None = None) -> None:
         """The red arrow, for a moment, ending where a push landed (live, or passed in a replay)."""
         data = event.data
         if "at" not in data:
@@ -184,15 +249,20 @@ class TumblerApp:
         kick = data["kick"] if "kick" in data else np.subtract(data["velocity_after"], data["velocity_before"])
         kick = np.asarray(kick, dtype=float)[:2]
         if np.linalg.norm(kick) > 1e-9:
-            self.scene.show_push(np.asarray(data["at"], dtype=float), kick)
+            (scene or self.scene).show_push(np.asarray(data["at"], dtype=float), kick)
 
     def _set_mode(self, mode: str) -> None:
         self.sim.set_mode(mode)
         self.panel.show_mode(self.sim.mode)
+        refused = self.compare.set_mode(mode) if self.compare is not None else None
+        if refused:
+            self.notifier.show("Compare robot stays", refused, color="yellow", seconds=6.0)
 
     def _set_terrain(self, name: str) -> None:
         try:
             self.sim.set_terrain(name)
+            if self.compare is not None:
+                self.compare.set_terrain(self.sim.terrain)
         finally:
             self.panel.terrain.value = self.sim.terrain   # a failed change shows the terrain in use
 
@@ -224,6 +294,10 @@ class TumblerApp:
             self._live_snapshot = LiveSnapshot.take(self.sim.model, self.sim.data, self.sim.controller, self.paused)
             self._readouts_snapshot = self.readouts.snapshot()
             self.replay = Replay(self.sim.model, frames)
+            twin = self.compare
+            if twin is not None and twin.replay_buffer.frames:   # recorded in step with the first robot
+                self._compare_snapshot = LiveSnapshot.take(twin.sim.model, twin.sim.data, twin.sim.controller, False)
+                self._compare_replay = Replay(twin.sim.model, twin.replay_buffer.frames)
             self.paused = True
         replay = self.replay
         replay.seek(replay.index_at(start) if from_fall else 0)
@@ -253,6 +327,10 @@ class TumblerApp:
             return
         snapshot = self._live_snapshot
         snapshot.restore(self.sim.model, self.sim.data, self.sim.controller)
+        if self._compare_replay is not None and self.compare is not None:
+            twin = self.compare.sim
+            self._compare_snapshot.restore(twin.model, twin.data, twin.controller)
+        self._compare_replay, self._compare_snapshot = None, None
         self.readouts.restore(self._readouts_snapshot)
         self.replay, self._live_snapshot, self._readouts_snapshot = None, None, None
         self.paused = snapshot.was_paused
@@ -268,6 +346,11 @@ class TumblerApp:
             for event in frame.report.events:
                 if event.kind == "push":
                     self._show_push(event)
+        if self._compare_replay is not None:
+            for frame in self._compare_replay.frames[shown + 1: replay.index + 1]:
+                for event in frame.report.events:
+                    if event.kind == "push":
+                        self._show_push(event, self.compare_scene)
         self.panel.show_replay(True, replay.seconds_from_end, replay.duration, replay.playing)
         # a frame stopped on (scrubbed to, or the end) is always drawn; one played past may be skipped
         behind = replay.playing and self.clock.behind() >= CONTROL_DT
@@ -276,6 +359,10 @@ class TumblerApp:
             report = replay.frame.report
             with self.server.atomic():
                 self.scene.update(replay.data, report.markers)
+                twin = self._compare_replay
+                if twin is not None and self.compare_scene is not None:
+                    twin.seek(min(replay.index, len(twin.frames) - 1))
+                    self.compare_scene.update(twin.data, twin.frame.report.markers)
                 trunk = replay.data.xpos[self.sim.trunk_id]
                 self.scene.center_on(trunk[:2], float(self.sim.ground(trunk[0], trunk[1])))
             self.frame_rate.add()
@@ -324,7 +411,10 @@ class TumblerApp:
             steps = 1 if self.paused else self._steps_per_tick
             self._single_steps = max(0, self._single_steps - 1)
             for _ in range(steps):
-                self._handle(self.sim.step(self.panel.command()))
+                command = self.panel.command()
+                self._handle(self.sim.step(command))
+                if self.compare is not None:
+                    self._handle_compare(self.compare.step(command))
             stepped = True
         # Drawing is skipped while the loop runs late, so physics keeps real time first.
         if (stepped or rebuilt) and self.replay is None and self.clock.behind() < CONTROL_DT:
@@ -356,15 +446,34 @@ class TumblerApp:
                 title, colour = EVENT_NOTICES[event.kind]
                 self.notifier.show(title, event.text, color=colour, seconds=4.0)
 
+    def _handle_compare(self, report: StepReport) -> None:
+        """The compare robot's step: its events in the log (marked "compare:"), its push arrows."""
+        self.readouts.add_events(report.events)
+        for event in report.events:
+            self.events.append(event)
+            log.info("event: %s", event.text)
+            if event.kind == "push":
+                self._show_push(event, self.compare_scene)
+            elif event.kind == "unstable":
+                title, colour = EVENT_NOTICES["unstable"]
+                self.notifier.show(title, event.text, color=colour, seconds=4.0)
+
     def _draw(self) -> None:
         report = self.last_report
         with self.server.atomic():
             self.scene.update(self.sim.data, report.markers if report else None)
+            if self.compare is not None:
+                twin = self.compare.last_report
+                self.compare_scene.update(self.compare.sim.data, twin.markers if twin else None)
             trunk = self.sim.data.xpos[self.sim.trunk_id]
             self.scene.center_on(trunk[:2], float(self.sim.ground(trunk[0], trunk[1])))
         self.frame_rate.add()
 
     def _sync_scene_with_model(self) -> bool:
+        if self.compare is not None and self.compare.model_version != self.compare.sim.model_version:
+            self.compare.model_version = self.compare.sim.model_version
+            self.compare_scene.rebuild(self.compare.sim.model)
+            self.compare_scene.set_see_through(self._see_through)
         if self.sim.model_version == self._model_version:
             return False
         self._model_version = self.sim.model_version
@@ -382,14 +491,19 @@ class TumblerApp:
         self.scene.show_cop = bool(self.panel.cop_marker.value)
         self.scene.show_foot_forces = bool(self.panel.foot_forces.value)
         self.scene.show_support = bool(self.panel.support_polygon.value)
+        if self.compare_scene is not None:
+            for name in ("show_velocity", "show_cop", "show_foot_forces", "show_support"):
+                setattr(self.compare_scene, name, getattr(self.scene, name))
         see_through = bool(self.panel.see_through.value)
         if see_through != self._see_through:
             self._see_through = see_through
             self.scene.set_see_through(see_through)
+            if self.compare_scene is not None:
+                self.compare_scene.set_see_through(see_through)
 
     def _status(self) -> LoopStatus:
         return LoopStatus(
             terrain=self.sim.terrain, paused=self.paused, real_time_factor=self.sim_rate.rate(), speed=self.speed,
             frame_rate=self.frame_rate.rate(), policy_verdict=self.checkpoints[self.sim.mode].verdict(),
             falls=self.counts["fall"], recoveries=self.counts["recovery"], unstable_resets=self.counts["unstable"],
-            replay=self._replay_text())
+            replay=self._replay_text(), compare=self.compare.status_line() if self.compare is not None else "")

@@ -46,12 +46,14 @@ class PanelActions:
     replay_seek: Callable[[float], None] = lambda seconds_from_end: None
     leave_replay: Callable[[], None] = lambda: None
     pick_checkpoint: Callable[[str, Path], None] = lambda mode, path: None
+    set_compare: Callable[[Path | None], None] = lambda path: None   # None: side by side off
 
 
 class ControlPanel:
     def __init__(self, server: viser.ViserServer, notifier: Notifier, actions: PanelActions,
                  checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str,
-                 checkpoint_files: list[CheckpointFile] | None = None, checkpoint_dir: Path | None = None):
+                 checkpoint_files: list[CheckpointFile] | None = None, checkpoint_dir: Path | None = None,
+                 compare: Path | None = None):
         self.server, self.notifier, self.actions = server, notifier, actions
         self.checkpoints = checkpoints
         gui = server.gui
@@ -61,6 +63,7 @@ class ControlPanel:
         self._add_push(gui)
         self._add_mode(gui, mode)
         self._add_pickers(gui, checkpoint_files or [], checkpoint_dir)
+        self._add_compare(gui, checkpoint_files or [], compare)
         self._add_simulation(gui, terrain)
         self._add_replay(gui)
         self._add_view(gui)
@@ -186,6 +189,41 @@ class ControlPanel:
             broken = [f for f in files if f.problem]
             if broken:
                 gui.add_markdown("**Unusable files**\n\n" + "\n".join(f"- `{f.label}`: {f.problem}" for f in broken))
+
+    NO_COMPARE = "(none)"
+
+    def _add_compare(self, gui, files: list[CheckpointFile], compare: Path | None) -> None:
+        """A second robot 1 m to the left, driven by another checkpoint of the active mode."""
+        self._compare_files = {self.NO_COMPARE: None}
+        self._compare_files.update({f"{f.label} ({f.mode})": f.path for f in files if f.problem is None})
+        current = self.NO_COMPARE
+        if compare is not None:
+            current = next((k for k, v in self._compare_files.items() if v is not None
+                            and Path(v).resolve() == Path(compare).resolve()), self._label(compare))
+            self._compare_files.setdefault(current, Path(compare))
+        with gui.add_folder("Side by side", expand_by_default=compare is not None):
+            self.compare_picker = gui.add_dropdown("Compare with", options=list(self._compare_files),
+                                                   initial_value=current)
+            self.compare_picker.on_update(self._guard("compare")(self._compare_picked))
+            gui.add_markdown("_A purple robot 1 m to the left: same commands, same pushes._")
+
+    def _compare_picked(self, event) -> None:
+        if event.client is None:      # the loop setting the dropdown back (show_compare)
+            return
+        self.actions.set_compare(self._compare_files.get(self.compare_picker.value))
+
+    def show_compare(self, path: Path | None) -> None:
+        """The dropdown shows the compare file in use (or none, after a refusal)."""
+        if path is None:
+            self.compare_picker.value = self.NO_COMPARE
+            return
+        label = next((k for k, v in self._compare_files.items() if v is not None
+                      and Path(v).resolve() == Path(path).resolve()), None)
+        if label is None:
+            label = self._label(path)
+            self._compare_files[label] = Path(path)
+            self.compare_picker.options = list(self._compare_files)
+        self.compare_picker.value = label
 
     def _picked(self, mode: str, event) -> None:
         if event.client is None:      # the loop setting the dropdown back (show_checkpoint)

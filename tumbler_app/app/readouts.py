@@ -36,6 +36,7 @@ class LoopStatus:
     unstable_resets: int
     speed: float = 1.0                 # the target pacing, x real time
     replay: str = ""                   # what a replay shows ("" when live)
+    compare: str = ""                  # the compare robot's line ("" when side by side is off)
 
 
 def _samples(r: StepReport) -> np.ndarray:
@@ -155,7 +156,8 @@ class Readouts:
         return (f"**{mode}** · {_stance(r)} · {s.terrain}  \n"
                 f"{run} · {s.frame_rate:.0f} fps · falls {s.falls} · recoveries {s.recoveries}"
                 + (f" · unstable resets {s.unstable_resets}" if s.unstable_resets else "")
-                + f"  \n_policy: {s.policy_verdict}_")
+                + f"  \n_policy: {s.policy_verdict}_"
+                + (f"  \n{s.compare}" if s.compare else ""))
 
     @staticmethod
     def _numbers_markdown(r: StepReport) -> str:

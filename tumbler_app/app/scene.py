@@ -21,6 +21,7 @@ TRUTH_RGB = (30, 120, 255)
 ESTIMATE_RGB = (255, 140, 0)
 VELOCITY_ARROW_SECONDS = 0.5     # a velocity arrow is the distance travelled in half a second
 PUSH_RGB = (220, 30, 30)
+TWIN_TINT = (200, 60, 200)       # the compare robot's bodies are mixed half and half with this
 FOOT_FORCE_RGB = (40, 170, 60)
 SUPPORT_RGB = (230, 190, 20)
 FOOT_FORCE_M_PER_N = 0.004       # a contact-force arrow is 4 mm per newton (a quarter of the weight: ~0.13 m)
@@ -79,10 +80,13 @@ def _finite(*arrays: np.ndarray) -> bool:
 
 
 class RobotScene:
-    """Owns the scene nodes for one MjModel; `rebuild` swaps them when the terrain changes."""
+    """Owns the scene nodes for one MjModel; `rebuild` swaps them when the terrain changes.
+    `twin` adds a second robot (the compare robot) with its own nodes under the same world."""
 
-    def __init__(self, server: viser.ViserServer, model: mujoco.MjModel, see_through: bool = True):
+    def __init__(self, server: viser.ViserServer, model: mujoco.MjModel, see_through: bool = True,
+                 _twin_of: "RobotScene | None" = None, _prefix: str = "", _tint=None):
         self.server = server
+        self._prefix, self._tint = _prefix, _tint
         self.show_velocity = True
         self.show_foot_forces = False
         self.show_support = False
@@ -93,12 +97,20 @@ class RobotScene:
         self._body_frames: dict[int, viser.FrameHandle] = {}
         self._meshes: list = []
         self._push_until = 0.0
+        if _twin_of is not None:            # the world, ground and camera are the first robot's
+            self._world = _twin_of._world
+            self.rebuild(model)
+            return
         server.scene.set_up_direction("+z")
         server.initial_camera.look_at = FOCUS
         server.initial_camera.position = FOCUS + CAMERA_OFFSET
         self._world = server.scene.add_frame("/world", show_axes=False)
         server.on_client_connect(self._watch_camera)
         self.rebuild(model)
+
+    def twin(self, model: mujoco.MjModel, tint=TWIN_TINT) -> "RobotScene":
+        """Nodes for a second robot, its bodies tinted, under this scene's world."""
+        return RobotScene(self.server, model, self._see_through, _twin_of=self, _prefix="compare_", _tint=tint)
 
     async def _watch_camera(self, client: viser.ClientHandle) -> None:
         settled_at = time.monotonic() + CAMERA_SETTLE_S
@@ -117,12 +129,19 @@ class RobotScene:
         # removing a group removes everything under it
         for group in self._groups:
             group.remove()
-        self._groups = [self.server.scene.add_frame(f"/world/{g}", show_axes=False)
-                       for g in ("ground", "robot", "markers")]
+        groups = ("robot", "markers") if self._prefix else ("ground", "robot", "markers")
+        self._groups = [self.server.scene.add_frame(f"/world/{self._prefix}{g}", show_axes=False) for g in groups]
         self._body_frames, self._meshes = {}, []
-        self._add_ground(model)
+        if not self._prefix:
+            self._add_ground(model)
         self._add_robot(model)
         self._add_markers()
+
+    def remove(self) -> None:
+        """Take this robot's nodes (and, for the first robot, the ground) out of the scene."""
+        for group in self._groups:
+            group.remove()
+        self._groups, self._body_frames, self._meshes = [], {}, []
 
     def _add_ground(self, model: mujoco.MjModel) -> None:
         scene = self.server.scene
@@ -151,36 +170,37 @@ class RobotScene:
         scene = self.server.scene
         for body in range(1, model.nbody):
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or f"body{body}"
-            frame = scene.add_frame(f"/world/robot/{name}", show_axes=False)
+            frame = scene.add_frame(f"/world/{self._prefix}robot/{name}", show_axes=False)
             self._body_frames[body] = frame
         for mesh in robot_meshes(model):
             parent = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, mesh.body_id) or f"body{mesh.body_id}"
+            rgb = mesh.rgb if self._tint is None else tuple(int((a + b) / 2) for a, b in zip(mesh.rgb, self._tint))
             handle = scene.add_mesh_simple(
-                f"/world/robot/{parent}/{mesh.name}", mesh.vertices, mesh.faces, color=mesh.rgb,
+                f"/world/{self._prefix}robot/{parent}/{mesh.name}", mesh.vertices, mesh.faces, color=rgb,
                 opacity=self._opacity(mesh.opacity), position=mesh.pos, wxyz=mesh.wxyz)
             self._meshes.append((handle, mesh.opacity))
 
     def _add_markers(self) -> None:
-        scene = self.server.scene
-        self._com = scene.add_icosphere("/world/markers/com_true", radius=0.025, color=TRUTH_RGB)
-        self._com_estimate = scene.add_icosphere("/world/markers/com_estimate", radius=0.018, color=ESTIMATE_RGB)
-        self._cop = scene.add_cylinder("/world/markers/cop_true", radius=0.03, height=0.006, color=TRUTH_RGB)
+        scene, root = self.server.scene, f"/world/{self._prefix}markers"
+        self._com = scene.add_icosphere(f"{root}/com_true", radius=0.025, color=TRUTH_RGB)
+        self._com_estimate = scene.add_icosphere(f"{root}/com_estimate", radius=0.018, color=ESTIMATE_RGB)
+        self._cop = scene.add_cylinder(f"{root}/cop_true", radius=0.03, height=0.006, color=TRUTH_RGB)
         zero = np.zeros((2, 2, 3), dtype=np.float32)
         self._com_cop_arrows = scene.add_arrows(
-            "/world/markers/com_cop", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
+            f"{root}/com_cop", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
             shaft_radius=0.007, head_radius=0.018, head_length=0.04)
         self._velocity_arrows = scene.add_arrows(
-            "/world/markers/velocity", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
+            f"{root}/velocity", zero, np.array([TRUTH_RGB, ESTIMATE_RGB]),
             shaft_radius=0.004, head_radius=0.012, head_length=0.03)
         self._push_arrow = scene.add_arrows(
-            "/world/markers/push", np.zeros((1, 2, 3), dtype=np.float32), np.array([PUSH_RGB]),
+            f"{root}/push", np.zeros((1, 2, 3), dtype=np.float32), np.array([PUSH_RGB]),
             shaft_radius=0.01, head_radius=0.025, head_length=0.05, visible=False)
         self._push_until = 0.0
         self._foot_arrows = scene.add_arrows(
-            "/world/markers/foot_forces", np.zeros((1, 2, 3), dtype=np.float32), np.array([FOOT_FORCE_RGB]),
+            f"{root}/foot_forces", np.zeros((1, 2, 3), dtype=np.float32), np.array([FOOT_FORCE_RGB]),
             shaft_radius=0.006, head_radius=0.016, head_length=0.03, visible=False)
         self._support = scene.add_line_segments(
-            "/world/markers/support_polygon", np.zeros((1, 2, 3), dtype=np.float32), SUPPORT_RGB,
+            f"{root}/support_polygon", np.zeros((1, 2, 3), dtype=np.float32), SUPPORT_RGB,
             thickness=0.008, visible=False)
 
     def _opacity(self, base: float) -> float | None:

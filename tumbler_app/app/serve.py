@@ -42,6 +42,10 @@ def add_serve_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rerun-port", type=int, default=9876, help="gRPC port for --rerun serve (default 9876)")
     parser.add_argument("--rrd-max-mb", type=float, default=1000.0,
                         help="stop Rerun logging when the .rrd reaches this size (default 1000 MB)")
+    parser.add_argument("--compare", type=Path, default=None, metavar="PATH",
+                        help="side by side: a second robot 1 m to the left driven by this checkpoint (of the "
+                             "--mode policy's mode, e.g. checkpoints/ablation-350/vanilla_s1.pt), with the same "
+                             "commands and pushes")
     parser.add_argument("--max-seconds", type=float, default=None,
                         help="stop after this many seconds of wall-clock time (tests, screenshots)")
 
@@ -68,6 +72,23 @@ def _load_checkpoints(directory: Path, mode: str):
     return entries
 
 
+def _load_compare(path: Path, mode: str):
+    from .compare import CompareError, check_compare
+    from .policies import load_file
+
+    if not path.is_file():
+        raise PreflightError(f"--compare {path}: no such file")
+    entry = load_file(mode, path)
+    if entry.problem and "holds a" in entry.problem:
+        raise PreflightError(f"--compare {path}: {entry.problem}; the robot beside it starts in '{mode}' "
+                             f"(pick a {mode} checkpoint, or another --mode)")
+    try:
+        check_compare(entry, mode)
+    except CompareError as exc:
+        raise PreflightError(str(exc)) from None
+    return entry
+
+
 def run_serve(args: argparse.Namespace) -> int:
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -86,6 +107,7 @@ def run_serve(args: argparse.Namespace) -> int:
         if args.max_seconds is not None and not args.max_seconds > 0:
             raise PreflightError(f"--max-seconds must be positive, got {args.max_seconds}")
         checkpoints = _load_checkpoints(args.checkpoints, args.mode)
+        compare = _load_compare(args.compare, args.mode) if args.compare is not None else None
     except PreflightError as exc:
         return _fail(str(exc))
 
@@ -107,7 +129,8 @@ def run_serve(args: argparse.Namespace) -> int:
     except Exception as exc:  # noqa: BLE001 - rerun reports sink problems as assorted errors
         return _fail(f"cannot start Rerun logging ({args.rerun}, {args.rrd}): {exc}")
     try:
-        app = TumblerApp(checkpoints, args.mode, args.terrain, host=args.host, port=args.port, rerun=rerun)
+        app = TumblerApp(checkpoints, args.mode, args.terrain, host=args.host, port=args.port, rerun=rerun,
+                         compare=compare)
     except PortInUse as exc:
         rerun.close()
         return _fail(f"{exc}; choose another --port")

@@ -97,10 +97,11 @@ class StepReport:
 
 
 class LiveSimulation:
-    def __init__(self, policies: dict, mode: str, terrain: str):
+    def __init__(self, policies: dict, mode: str, terrain: str, origin=(0.0, 0.0)):
         if mode not in policies:
             raise ValueError(f"no policy for mode {mode!r}")
         self.policies = policies
+        self.origin = np.asarray(origin, dtype=float).reshape(2)   # where a reset puts the robot (m)
         self.mode = mode
         self.step_count = 0
         self.sim_time = 0.0
@@ -115,12 +116,13 @@ class LiveSimulation:
 
     # --- requests (run on the loop thread, between steps) ---------------------------------
     def reset(self, reason: str = "reset") -> None:
-        """Put the robot back at the origin in the authors' quadruped reset; a bipedal policy
+        """Put the robot back at its origin in the authors' quadruped reset; a bipedal policy
         rears up from there."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self._force_push = None
-        position, quat = place_on_ground(self.ground, np.zeros(1), np.zeros(1), QUAD_RESET_HEIGHT,
+        x, y = self.origin[:1], self.origin[1:]
+        position, quat = place_on_ground(self.ground, x, y, QUAD_RESET_HEIGHT,
                                          np.array([[1.0, 0.0, 0.0, 0.0]]))
         d.qpos[0:3], d.qpos[3:7] = position[0], quat[0]
         d.qpos[self.index.qpos_adr] = names.DEFAULT_POSE
