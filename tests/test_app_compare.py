@@ -1,5 +1,5 @@
 """Side by side (`tumbler serve --compare PATH`): a second robot on another checkpoint of the same
-mode, 1 m to the left, with the same commands and the same pushes.  The loop is ticked by hand on
+mode, 1 m to the right, with the same commands and the same pushes.  The loop is ticked by hand on
 the shipped quad policy and a shipped ablation (vanilla PPO) quad policy; one browser test clicks
 a push button in headless Chromium and sees both robots move."""
 from pathlib import Path
@@ -61,7 +61,7 @@ def test_a_click_on_the_compare_robot_pushes_both_at_the_same_point(app):
         app.tick()
     app.panel.push_strength.value = 1.0
     target = trunk(app.compare.sim)
-    direction = np.array([0.0, -1.0, -0.3])              # from its left side, towards the first robot
+    direction = np.array([0.0, -1.0, -0.3])              # from its left side, where the first robot stands
     origin = target + app.scene.world_shift - 0.8 * direction
     app.on_scene_click(type("Click", (), {"ray_origin": origin, "ray_direction": direction})())
     app.tick()

@@ -25,7 +25,7 @@ from .policies import ModeCheckpoint, load_file, survey
 from .readouts import LoopStatus, Readouts
 from .replay import FALL_LEAD_S, LiveSnapshot, Replay, ReplayBuffer
 from .rerun_log import RerunLogger
-from .scene import RobotScene
+from .scene import CAMERA_OFFSET, SIDE_BY_SIDE_CAMERA_OFFSET, RobotScene
 from .simulation import Event, LiveSimulation, StepReport
 
 log = logging.getLogger(__name__)
@@ -161,6 +161,7 @@ class TumblerApp:
             self.compare_scene = self.scene.twin(self.compare.sim.model)
             self.compare_scene.set_see_through(self._see_through)
             self.sim.reset("side by side")      # both start together
+        self.scene.set_view(SIDE_BY_SIDE_CAMERA_OFFSET if entry is not None else CAMERA_OFFSET)
         self.replay_buffer.clear()
         self.panel.show_compare(entry.path if entry is not None else None)
 
@@ -454,18 +455,18 @@ class TumblerApp:
             log.info("event: %s", event.text)
             if event.kind == "push":
                 self._show_push(event, self.compare_scene)
-            elif event.kind == "unstable":
-                title, colour = EVENT_NOTICES["unstable"]
+            elif event.kind in ("unstable", "policy"):
+                title, colour = EVENT_NOTICES[event.kind]
                 self.notifier.show(title, event.text, color=colour, seconds=4.0)
 
     def _draw(self) -> None:
         report = self.last_report
         with self.server.atomic():
             self.scene.update(self.sim.data, report.markers if report else None)
+            trunk = self.sim.data.xpos[self.sim.trunk_id]
             if self.compare is not None:
                 twin = self.compare.last_report
                 self.compare_scene.update(self.compare.sim.data, twin.markers if twin else None)
-            trunk = self.sim.data.xpos[self.sim.trunk_id]
             self.scene.center_on(trunk[:2], float(self.sim.ground(trunk[0], trunk[1])))
         self.frame_rate.add()
 

@@ -1,4 +1,4 @@
-"""Side-by-side mode: a second robot, driven by another checkpoint, 1 m to the left of the first
+"""Side-by-side mode: a second robot, driven by another checkpoint, 1 m to the right of the first
 on the same ground.  It gets the same commands, and the same pushes at the same moment and at the
 same point of the same body, so what the two policies do differently is all that differs.
 
@@ -14,7 +14,7 @@ from .policies import ModeCheckpoint
 from .replay import ReplayBuffer
 from .simulation import LiveSimulation, StepReport
 
-OFFSET_M = (0.0, 1.0)        # where the compare robot stands relative to the first (x forward, y left)
+OFFSET_M = (0.0, -1.0)       # where the compare robot stands relative to the first (x forward, y left)
 
 
 class CompareError(ValueError):

@@ -193,7 +193,7 @@ class ControlPanel:
     NO_COMPARE = "(none)"
 
     def _add_compare(self, gui, files: list[CheckpointFile], compare: Path | None) -> None:
-        """A second robot 1 m to the left, driven by another checkpoint of the active mode."""
+        """A second robot 1 m to the right, driven by another checkpoint of the active mode."""
         self._compare_files = {self.NO_COMPARE: None}
         self._compare_files.update({f"{f.label} ({f.mode})": f.path for f in files if f.problem is None})
         current = self.NO_COMPARE
@@ -205,7 +205,7 @@ class ControlPanel:
             self.compare_picker = gui.add_dropdown("Compare with", options=list(self._compare_files),
                                                    initial_value=current)
             self.compare_picker.on_update(self._guard("compare")(self._compare_picked))
-            gui.add_markdown("_A purple robot 1 m to the left: same commands, same pushes._")
+            gui.add_markdown("_A purple robot 1 m to its right, on the picked checkpoint: same commands, same pushes._")
 
     def _compare_picked(self, event) -> None:
         if event.client is None:      # the loop setting the dropdown back (show_compare)

@@ -30,6 +30,9 @@ PUSH_ARROW_S = 1.5               # a click push's arrow stays this long (wall cl
 PUSH_ARROW_M_PER_MPS = 0.2       # its length per m/s of push, ending at the point pushed
 FOCUS = np.array([0.0, 0.0, 0.3])            # where every camera looks: the (shifted) robot
 CAMERA_OFFSET = np.array([0.9, -1.3, 0.45])   # initial view: from the front right, a little above
+# side by side: from further in front and a little to the left, so the compare robot (1 m to the
+# first one's right) shows beside it on the screen's left, clear of the control panel
+SIDE_BY_SIDE_CAMERA_OFFSET = np.array([3.0, 0.3, 0.9])
 PAN_TOLERANCE_M = 0.01
 # A new tab reports its default camera before it applies the initial view; recentring on those
 # first reports would put the default view back, so each tab gets this long to settle.
@@ -301,6 +304,15 @@ class RobotScene:
         if len(pairs) != len(arrows.points):   # colours go out only when the arrow count changes
             arrows.colors = np.array([TRUTH_RGB, ESTIMATE_RGB][:len(pairs)], dtype=np.uint8)
         arrows.points = np.array(pairs, dtype=np.float32)
+
+    def set_view(self, offset: np.ndarray) -> None:
+        """Point every tab's camera (and the view of tabs opened later) at FOCUS from `offset`."""
+        self.server.initial_camera.position = FOCUS + offset
+        self.server.initial_camera.look_at = FOCUS
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.position = FOCUS + offset
+                client.camera.look_at = FOCUS
 
     def center_on(self, robot_xy: np.ndarray, ground_z: float) -> None:
         """Shift the world so the robot stays at the origin of every tab's view (see module doc);

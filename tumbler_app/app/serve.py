@@ -43,7 +43,7 @@ def add_serve_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rrd-max-mb", type=float, default=1000.0,
                         help="stop Rerun logging when the .rrd reaches this size (default 1000 MB)")
     parser.add_argument("--compare", type=Path, default=None, metavar="PATH",
-                        help="side by side: a second robot 1 m to the left driven by this checkpoint (of the "
+                        help="side by side: a second robot 1 m to the right driven by this checkpoint (of the "
                              "--mode policy's mode, e.g. checkpoints/ablation-350/vanilla_s1.pt), with the same "
                              "commands and pushes")
     parser.add_argument("--max-seconds", type=float, default=None,
