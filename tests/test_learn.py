@@ -342,7 +342,7 @@ def training_lr(path):
 
 def test_train_cli_rejects_bad_values(tmp_path, capsys):
     for argv in (["--num-envs", "0"], ["--iterations", "-3"], ["--beta", "1.5"], ["--threads", "0"],
-                 ["--save-minutes", "0"], ["--keep", "0"], ["--entropy-coef", "-0.1"], ["--action-std", "0"]):
+                 ["--save-minutes", "0"], ["--keep", "0"]):
         assert run_train(parse(*argv, "--run-dir", str(tmp_path / "r"))) == 2
         assert "error" in capsys.readouterr().err
     assert run_train(parse("--resume", "--run-dir", str(tmp_path / "nothing"))) == 2
@@ -360,33 +360,25 @@ def test_train_cli_rejects_bad_values(tmp_path, capsys):
         parse("--mode", "moonwalk")
     with pytest.raises(UsageError, match="--init"):
         resolve_settings(parse("--init", str(tmp_path / "none.pt"), "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match="summing to 1"):
-        resolve_settings(parse("--reset-shares", "0.5", "0.5", "0.5", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match="0 < LO <= HI <= 1"):
-        resolve_settings(parse("--mode", "quad", "--biped-tilt", "0.9", "0.2", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match="--fallen-tilt needs 0 < LO <= HI <= 1"):
-        resolve_settings(parse("--fallen-tilt", "0", "1", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match="quad only"):
-        resolve_settings(parse("--mode", "hind", "--biped-tilt", "0.3", "1", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match=r"--episode-s must lie in \[2, 60\]"):
-        resolve_settings(parse("--episode-s", "0.5", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match=r"--righting must lie in \[0, 10\]"):
-        resolve_settings(parse("--righting", "-1", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match="--learning-rate must lie in"):
-        resolve_settings(parse("--learning-rate", "0.5", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match=r"--mirror must lie in \[0, 100\]"):
-        resolve_settings(parse("--mirror", "-0.1", "--run-dir", str(tmp_path / "r")))
-    with pytest.raises(UsageError, match="--mirror needs the estimator"):
-        resolve_settings(parse("--mirror", "0.1", "--ablation", "vanilla", "--run-dir", str(tmp_path / "r")))
+
+
+def test_the_old_experiment_flags_point_to_their_recipe_fields(capsys):
+    """They became recipe fields (tumbler train --recipe NAME --set ...); a plain run refuses them
+    with the field's name rather than 'unrecognized arguments'."""
+    for flag, value, field in (("--mirror", "0.1", "ppo.mirror"), ("--reset-shares", "0.5", "env.reset_shares"),
+                               ("--learning-rate", "1e-4", "ppo.learning_rate")):
+        with pytest.raises(SystemExit) as exit_:
+            parse(flag, value)
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert f"{flag} is a recipe field now" in err and f"[STAGE.]{field}=VALUE" in err
 
 
 def test_entropy_bonus_per_mode_and_action_std_override(tmp_path):
-    """Two legs default to the smaller entropy bonus (config.ENTROPY_COEF); --entropy-coef wins;
-    set_action_std writes the Gaussian's std that the next rollout samples with."""
+    """Two legs default to the smaller entropy bonus (config.ENTROPY_COEF); set_action_std writes
+    the Gaussian's std that the next rollout samples with."""
     for mode, expected in (("quad", 0.01), ("hind", 0.003), ("front", 0.003)):
         assert resolve_settings(parse("--mode", mode, "--run-dir", str(tmp_path / mode)))["entropy_coef"] == expected
-    given = resolve_settings(parse("--mode", "hind", "--entropy-coef", "0.02", "--run-dir", str(tmp_path / "h2")))
-    assert given["entropy_coef"] == 0.02
     meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 8, "terrain": "plane", "seed": 0,
             "iterations": 1}
     runner = TumblerRunner(StandInEnv(8), train_config(entropy_coef=0.003), tmp_path / "run", meta, 1)
@@ -420,13 +412,16 @@ def test_short_training_on_the_real_env(tmp_path, capsys):
 
 
 def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
+    """A recipe stage's start and PPO fields (here the quad comedown stage, started fresh) land in
+    run.json, the env and the PPO config, and a resumed stage keeps them."""
     pytest.importorskip("tumbler_app.sim.env")
-    run_dir = tmp_path / "quad"
-    common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
-    starts = ["--reset-shares", "0.5", "0.4", "0.1", "--biped-tilt", "0.3", "1.0", "--fallen-tilt", "0.5", "1.0",
-              "--episode-s", "6"]
-    assert run_train(parse(*common, *starts, "--learning-rate", "2e-4", "--righting", "2", "--mirror", "0.1",
-                           "--iterations", "1")) == 0
+    from tumbler_app.cli import main
+    common = ["train", "--recipe", "quad", "--stage", "comedown", "--run-dir", str(tmp_path), "--threads", "1",
+              "--set", "num_envs=16", "--set", "comedown.init=fresh", "--set", "env.reset_shares=[0.5, 0.4, 0.1]",
+              "--set", "env.biped_tilt=[0.3, 1.0]", "--set", "env.fallen_tilt=[0.5, 1.0]", "--set", "env.episode_s=6",
+              "--set", "ppo.learning_rate=2e-4", "--set", "env.righting=2", "--set", "ppo.mirror=0.1"]
+    assert main([*common, "--set", "iterations=1"]) == 0
+    run_dir = tmp_path / "comedown"
     stored = json.loads((run_dir / "run.json").read_text())
     assert stored["mirror"] == 0.1 and stored["train_cfg"]["algorithm"]["mirror_coef"] == 0.1
     history = json.loads((run_dir / "history.jsonl").read_text().splitlines()[-1])
@@ -437,12 +432,14 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]
     assert stored["fallen_tilt"] == [0.5, 1.0] and stored["env_cfg"]["fallen_tilt"] == [0.5, 1.0]
     assert stored["episode_s"] == 6.0 and stored["env_cfg"]["episode_s"] == 6.0
-    resumed = resolve_settings(parse(*common, "--iterations", "2", "--resume"))
-    assert resumed["episode_s"] == 6.0
+    # the plain CLI resumes the stage's run dir with the settings it stored
+    resumed = resolve_settings(parse("--run-dir", str(run_dir), "--iterations", "2", "--resume"))
+    assert resumed["episode_s"] == 6.0 and resumed["mode"] == "quad"
     assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
     assert resumed["learning_rate"] == 2e-4 and resumed["mirror"] == 0.1
-    with pytest.raises(UsageError, match="keeps its settings"):
-        resolve_settings(parse(*common, "--iterations", "2", "--resume", "--biped-tilt", "0.5", "1.0"))
+    assert main([*common, "--set", "iterations=2"]) == 0
+    assert "resumed from model_1.pt" in capsys.readouterr().out
+    assert json.loads((run_dir / "run.json").read_text())["episode_s"] == 6.0
 
 
 def test_ablations_command_trains_and_ships_each_variant(tmp_path):
@@ -462,40 +459,42 @@ def test_ablations_command_trains_and_ships_each_variant(tmp_path):
     assert (tmp_path / "ablation" / "vanilla_s1.pt").stat().st_mtime_ns == before
 
 
-def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_path, monkeypatch):
-    """--handover-from records the shipped front policy walking (real rollouts) into the run dir:
-    front stances only, nose down; a resumed run reuses the file; bad sources are refused."""
+def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_path, monkeypatch, capsys):
+    """A stage's handover_from records the shipped front policy walking (real rollouts) into the
+    run dir: front stances only, nose down; a resumed stage reuses the file; bad sources are refused."""
     pytest.importorskip("tumbler_app.sim.env")
+    from tumbler_app.cli import main
     from tumbler_app.learn import train
     monkeypatch.setattr(train, "HANDOVER_AGENTS", 8)
     front = os.path.join(os.path.dirname(__file__), "..", "checkpoints", "front.pt")
-    run_dir = tmp_path / "quad"
-    common = ["--mode", "quad", "--num-envs", "16", "--threads", "1", "--run-dir", str(run_dir)]
-    assert run_train(parse(*common, "--handover-from", front, "--bank-share", "0.8", "--iterations", "1")) == 0
+    common = ["train", "--recipe", "quad", "--stage", "handover", "--run-dir", str(tmp_path), "--threads", "1",
+              "--set", "num_envs=16", "--set", "handover.init=fresh"]
+    bank = ["--set", f"env.handover_from=['{front}']", "--set", "env.bank_share=0.8"]
+    assert main([*common, *bank, "--set", "iterations=1"]) == 0
+    run_dir = tmp_path / "handover"
     bank_file = run_dir / train.HANDOVER_BANK
-    with np.load(bank_file, allow_pickle=False) as bank:
-        states, modes = bank["states"], bank["modes"]
+    with np.load(bank_file, allow_pickle=False) as recorded:
+        states, modes = recorded["states"], recorded["modes"]
     assert len(states) > 100 and set(modes) == {"front"}
     env_quat = states[:, 4:8]                          # FULLPHYSICS: time, then the base qpos
     from tumbler_app.sim.observations import quat_to_rot
     nose = quat_to_rot(env_quat)[:, 2, 0]              # world-z of the body x axis
     assert (nose < -0.5).all()                         # every recorded state stands on the front legs
     stored = json.loads((run_dir / "run.json").read_text())
-    assert stored["handover_from"] == [front] and stored["env_cfg"]["start_bank"] == str(bank_file)
+    assert stored["handover_from"] == [os.path.abspath(front)] or stored["handover_from"] == [front]
+    assert stored["env_cfg"]["start_bank"] == str(bank_file)
     assert stored["bank_share"] == 0.8 and stored["env_cfg"]["start_bank_share"] == 0.8
     before = bank_file.stat().st_mtime_ns
-    assert run_train(parse(*common, "--iterations", "2", "--resume")) == 0
+    assert main([*common, *bank, "--set", "iterations=2"]) == 0
     assert bank_file.stat().st_mtime_ns == before
-    with pytest.raises(UsageError, match="quad only"):
-        resolve_settings(parse("--mode", "hind", "--handover-from", front, "--run-dir", str(tmp_path / "h")))
-    with pytest.raises(UsageError, match="--bank-share needs --handover-from"):
-        resolve_settings(parse("--mode", "quad", "--bank-share", "0.8", "--run-dir", str(tmp_path / "b")))
-    with pytest.raises(UsageError, match=r"--bank-share must lie in \[0, 1\]"):
-        resolve_settings(parse("--mode", "quad", "--handover-from", front, "--bank-share", "1.5",
-                               "--run-dir", str(tmp_path / "b")))
-    with pytest.raises(UsageError, match="no such file"):
-        resolve_settings(parse("--mode", "quad", "--handover-from", str(tmp_path / "x.pt"),
-                               "--run-dir", str(tmp_path / "q")))
+    capsys.readouterr()
+    for argv, message in (
+            (["--recipe", "hind", "--set", f"env.handover_from=['{front}']"], "applies to quad recipes only"),
+            (["--recipe", "quad", "--set", "handover.env.handover_from=None"], "bank_share needs handover_from"),
+            (["--recipe", "quad", "--set", "handover.env.bank_share=1.5"], "bank_share must lie in [0, 1]"),
+            (["--recipe", "quad", "--set", f"handover.env.handover_from=['{tmp_path / 'x.pt'}']"], "no such file")):
+        assert main(["train", *argv, "--dry-run"]) == 2
+        assert message in capsys.readouterr().err
     quad = os.path.join(os.path.dirname(__file__), "..", "checkpoints", "quad.pt")
-    assert run_train(parse("--mode", "quad", "--num-envs", "16", "--threads", "1", "--iterations", "1",
-                           "--handover-from", quad, "--run-dir", str(tmp_path / "q2"))) != 0
+    assert main([*common, "--set", f"env.handover_from=['{quad}']", "--set", "iterations=1",
+                 "--run-dir", str(tmp_path / "q2")]) != 0

@@ -41,7 +41,10 @@ def test_set_overrides_one_stage_or_all_and_validates():
 @pytest.mark.parametrize("argv, message", [
     (["--recipe", "hind", "--set", "env.terrain=moon"], "unknown terrain 'moon'"),
     (["--recipe", "hind", "--stage", "nope"], "has no stage 'nope'"),
-    (["--recipe", "hind", "--mirror", "0.1"], "a recipe sets these itself"),
+    (["--recipe", "hind", "--num-envs", "8"], "a recipe sets these itself"),
+    (["--recipe", "hind", "--set", "robust.ppo.mirror=-1"], "mirror must lie in [0, 100]"),
+    (["--recipe", "quad", "--set", "walk.env.episode_s=0.5"], "episode_s must lie in [2, 60]"),
+    (["--recipe", "front", "--set", "ppo.action_std=0"], "action_std must lie in (0, 3]"),
     (["--recipe", "dance"], "unknown recipe 'dance'"),
     (["--stage", "flat"], "need --recipe"),
     (["--recipe", "hind", "--set", "env.randomization=huge"], "unknown randomization"),

@@ -14,9 +14,7 @@ from tumbler_app.learn.runner import list_checkpoints, newest_checkpoint
 from tumbler_app.learn.train import UsageError, _device, _train, git_commit
 
 REPO = Path(__file__).resolve().parents[2]
-CLI_ONLY = ("mode", "num_envs", "iterations", "seed", "ablation", "beta", "terrain", "precision", "init",
-            "entropy_coef", "reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
-            "episode_s", "learning_rate", "mirror", "action_std", "resume")
+CLI_ONLY = ("mode", "num_envs", "iterations", "seed", "ablation", "beta", "terrain", "precision", "init", "resume")
 
 
 def resolve_recipe(args) -> tuple[Recipe, list[Stage]]:
@@ -42,8 +40,23 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
     if stage.ppo.precision not in PRECISIONS:
         raise UsageError(f"stage {stage.name}: precision must be one of {', '.join(PRECISIONS)}, "
                          f"got {stage.ppo.precision!r}")
-    if not 1e-6 <= stage.ppo.learning_rate <= 1e-2:
-        raise UsageError(f"stage {stage.name}: learning_rate must lie in [1e-6, 1e-2]")
+    ppo, env_stage = stage.ppo, stage.env
+    bounded = (("learning_rate", ppo.learning_rate, 1e-6, 1e-2), ("entropy_coef", ppo.entropy_coef, 0, 1),
+               ("mirror", ppo.mirror, 0, 100), ("beta", ppo.beta, 0, 1), ("righting", env_stage.righting, 0, 10),
+               ("episode_s", env_stage.episode_s, 2, 60), ("bank_share", env_stage.bank_share, 0, 1))
+    for name, value, lo, hi in bounded:
+        if value is not None and not lo <= value <= hi:
+            raise UsageError(f"stage {stage.name}: {name} must lie in [{lo:g}, {hi:g}], got {value}")
+    if ppo.action_std is not None and not 0.0 < ppo.action_std <= 3.0:
+        raise UsageError(f"stage {stage.name}: action_std must lie in (0, 3], got {ppo.action_std}")
+    for name in ("biped_tilt", "handover_from"):
+        if getattr(env_stage, name) is not None and recipe.mode != "quad":
+            raise UsageError(f"stage {stage.name}: {name} applies to quad recipes only (their bipedal starts)")
+    if env_stage.bank_share is not None and not env_stage.handover_from:
+        raise UsageError(f"stage {stage.name}: bank_share needs handover_from (the recording it draws from)")
+    for source in env_stage.handover_from or ():
+        if not _path(source).is_file():
+            raise UsageError(f"stage {stage.name}: handover_from {source}: no such file")
     env = {k: v for k, v in vars(stage.env).items() if v is not None and k not in ("handover_from", "bank_share")}
     try:
         EnvConfig(mode=recipe.mode, num_envs=stage.num_envs, **env).validate()

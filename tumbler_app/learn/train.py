@@ -43,6 +43,26 @@ class UsageError(Exception):
     pass
 
 
+# The experiment flags of earlier sessions, now fields of a recipe's stages (learn/recipes/).
+RECIPE_FIELDS = {"--entropy-coef": "ppo.entropy_coef", "--learning-rate": "ppo.learning_rate",
+                 "--mirror": "ppo.mirror", "--action-std": "ppo.action_std", "--reset-shares": "env.reset_shares",
+                 "--biped-tilt": "env.biped_tilt", "--fallen-tilt": "env.fallen_tilt",
+                 "--handover-from": "env.handover_from", "--bank-share": "env.bank_share",
+                 "--righting": "env.righting", "--episode-s": "env.episode_s"}
+
+
+class _RecipeField(argparse.Action):
+    """A removed experiment flag: say which recipe field replaced it instead of 'unrecognized'."""
+
+    def __init__(self, *args, field: str, **kwargs):
+        self.field = field
+        super().__init__(*args, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string} is a recipe field now: tumbler train --recipe NAME --set "
+                     f"[STAGE.]{self.field}=VALUE (recipes in tumbler_app/learn/recipes/)")
+
+
 def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recipe", default=None,
                         help="run a training recipe (learn/recipes/): all its stages as one resumable run in "
@@ -79,46 +99,8 @@ def add_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep", type=int, default=3, help="how many newest checkpoints to keep")
     parser.add_argument("--init", type=Path, default=None,
                         help="start from another run's weights (policy file or model_*.pt), e.g. quad -> hind")
-    parser.add_argument("--entropy-coef", type=float, default=None,
-                        help="PPO entropy bonus (default 0.01 on four legs, 0.003 on two; a resumed run keeps its own)")
-    parser.add_argument("--reset-shares", type=float, nargs=3, metavar=("QUAD", "OWN", "FALLEN"), default=None,
-                        help="episode starts: shares of quadruped stance, the mode's own stance (for quad: a "
-                             "hind or front stance) and fallen poses (default: the mode's; a resumed run keeps its own)")
-    parser.add_argument("--biped-tilt", type=float, nargs=2, metavar=("LO", "HI"), default=None,
-                        help="quad only: the bipedal starts are tilted a fraction U(LO, HI) of the full stance, "
-                             "so coming down is practised from every height (default 1 1: full stance only)")
-    parser.add_argument("--fallen-tilt", type=float, nargs=2, metavar=("LO", "HI"), default=None,
-                        help="the fallen starts are rolled a fraction U(LO, HI) of the way onto the side or back, "
-                             "so getting up is practised from every roll (default 1 1: fully fallen only)")
-    parser.add_argument("--handover-from", type=Path, nargs="+", metavar="POLICY", default=None,
-                        help="quad only: record these hind / front policies walking and start half of the "
-                             "bipedal episodes from their states, so taking over mid-stride is practised "
-                             "(recorded once into the run dir)")
-    parser.add_argument("--bank-share", type=float, default=None,
-                        help="with --handover-from: the share of the bipedal starts drawn from the recording "
-                             "(default 0.5; the rest are static stances)")
-    parser.add_argument("--righting", type=float, default=None, metavar="W",
-                        help="add the righting shaping at weight W: W * (phi(s') - phi(s)) for rolling back "
-                             "belly-down from a side or the back (default 0: off; hind.pt's get-up segments used 2 and 4)")
-    parser.add_argument("--episode-s", type=float, default=None, metavar="S",
-                        help="training episode length in seconds (default 20); shorter episodes restart more "
-                             "often, so the starts (standing up, coming down) are practised more per iteration; "
-                             "timeouts are bootstrapped, so the policy still values the long run")
-    parser.add_argument("--learning-rate", type=float, default=None,
-                        help="PPO's starting learning rate; the adaptive schedule moves it from there (default "
-                             "1e-3; lower, e.g. 1e-4, for a fine-tune from --init; a resumed run keeps its own)")
-    parser.add_argument("--mirror", type=float, default=None, metavar="W",
-                        help="weight of the left-right mirror loss (learn/symmetry.py), so that what the policy "
-                             "learns on one side holds on the other (default 0: off; a resumed run keeps its own)")
-    parser.add_argument("--action-std", type=float, default=None,
-                        help="set the policy's action noise std at the start (e.g. narrower after --init)")
-
-
-def _plain_list(values):
-    """A CLI value as run.json stores it (lists of paths as lists of strings; numbers as they are)."""
-    if not isinstance(values, (list, tuple)):
-        return values
-    return [str(x) if isinstance(x, Path) else x for x in values]
+    for flag, field in RECIPE_FIELDS.items():   # experiment settings live in recipes now
+        parser.add_argument(flag, nargs="*", action=_RecipeField, field=field, help=argparse.SUPPRESS)
 
 
 def _read_run_file(run_dir: Path) -> dict:
@@ -143,43 +125,6 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         raise UsageError(f"--save-minutes must be positive, got {args.save_minutes}")
     if given["beta"] is not None and not 0.0 <= given["beta"] <= 1.0:
         raise UsageError(f"--beta must lie in [0, 1], got {given['beta']}")
-    entropy = getattr(args, "entropy_coef", None)
-    if entropy is not None and not 0.0 <= entropy <= 1.0:
-        raise UsageError(f"--entropy-coef must lie in [0, 1], got {entropy}")
-    learning_rate = getattr(args, "learning_rate", None)
-    if learning_rate is not None and not 1e-6 <= learning_rate <= 1e-2:
-        raise UsageError(f"--learning-rate must lie in [1e-6, 1e-2], got {learning_rate}")
-    mirror = getattr(args, "mirror", None)
-    if mirror is not None and not 0.0 <= mirror <= 100.0:
-        raise UsageError(f"--mirror must lie in [0, 100], got {mirror}")
-    if mirror and (given["ablation"] or DEFAULTS["ablation"]) == "vanilla":
-        raise UsageError("--mirror needs the estimator's actor; --ablation vanilla has none")
-    action_std = getattr(args, "action_std", None)
-    if action_std is not None and not 0.0 < action_std <= 3.0:
-        raise UsageError(f"--action-std must lie in (0, 3], got {action_std}")
-    starts = {k: getattr(args, k, None) for k in START_SETTINGS}
-    if starts["reset_shares"] is not None:
-        shares = starts["reset_shares"]
-        if min(shares) < 0 or abs(sum(shares) - 1.0) > 1e-6:
-            raise UsageError(f"--reset-shares must be three non-negative numbers summing to 1, got {shares}")
-    for key in ("biped_tilt", "fallen_tilt"):
-        if starts[key] is not None and not 0.0 < starts[key][0] <= starts[key][1] <= 1.0:
-            raise UsageError(f"--{key.replace('_', '-')} needs 0 < LO <= HI <= 1, got {starts[key][0]} {starts[key][1]}")
-    for key in ("biped_tilt", "handover_from"):
-        if starts[key] is not None and (given["mode"] or DEFAULTS["mode"]) != "quad" and not args.resume:
-            raise UsageError(f"--{key.replace('_', '-')} applies to --mode quad only (its bipedal starts)")
-    if starts["righting"] is not None and not 0.0 <= starts["righting"] <= 10.0:
-        raise UsageError(f"--righting must lie in [0, 10], got {starts['righting']}")
-    if starts["episode_s"] is not None and not 2.0 <= starts["episode_s"] <= 60.0:
-        raise UsageError(f"--episode-s must lie in [2, 60], got {starts['episode_s']}")
-    if starts["bank_share"] is not None:
-        if not 0.0 <= starts["bank_share"] <= 1.0:
-            raise UsageError(f"--bank-share must lie in [0, 1], got {starts['bank_share']}")
-        if starts["handover_from"] is None and not args.resume:
-            raise UsageError("--bank-share needs --handover-from (the recording it draws from)")
-    for source in starts["handover_from"] or []:
-        if not Path(source).is_file():
-            raise UsageError(f"--handover-from {source}: no such file")
     if args.resume and args.init is not None:
         raise UsageError("--resume continues a run from its own checkpoint; it cannot be combined with --init")
 
@@ -192,7 +137,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
     settings = {"run_dir": Path(run_dir), "threads": args.threads or os.cpu_count() or 1,
                 "save_minutes": args.save_minutes, "keep": args.keep, "resume": args.resume,
                 "device": _device(getattr(args, "device", "cpu")),
-                "init": args.init, "checkpoint": None, "action_std": action_std}
+                "init": args.init, "checkpoint": None, "action_std": None}
 
     if args.resume:
         stored = _read_run_file(settings["run_dir"])
@@ -205,14 +150,10 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         # not the stored one: a run resumed on another machine takes that machine's precision
         settings["precision"] = precision or "auto"
         # runs from before the option trained with the authors' 0.01
-        settings["entropy_coef"] = entropy if entropy is not None else stored.get("entropy_coef", 0.01)
-        settings["learning_rate"] = learning_rate or stored.get("learning_rate", 1e-3)
-        settings["mirror"] = mirror if mirror is not None else stored.get("mirror", 0.0)
-        for key, value in starts.items():
-            if value is not None and _plain_list(value) != stored.get(key):
-                raise UsageError(f"--{key.replace('_', '-')} differs from the run's {stored.get(key)}; "
-                                 f"a resumed run keeps its settings")
-            settings[key] = stored.get(key)
+        settings["entropy_coef"] = stored.get("entropy_coef", 0.01)
+        settings["learning_rate"] = stored.get("learning_rate", 1e-3)
+        settings["mirror"] = stored.get("mirror", 0.0)
+        settings.update({key: stored.get(key) for key in START_SETTINGS})
         settings["checkpoint"] = newest_checkpoint(settings["run_dir"])
         if settings["checkpoint"] is None:
             raise UsageError(f"{settings['run_dir']} holds no model_*.pt checkpoint to resume from")
@@ -225,10 +166,10 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings.update({k: (given[k] if given[k] is not None else DEFAULTS[k]) for k in DEFAULTS})
         settings["mode"], settings["ablation"] = mode, ablation
         settings["precision"] = precision or "auto"
-        settings["entropy_coef"] = entropy if entropy is not None else ENTROPY_COEF[mode]
-        settings["learning_rate"] = learning_rate or 1e-3
-        settings["mirror"] = mirror or 0.0
-        settings.update({k: _plain_list(v) if v is not None else None for k, v in starts.items()})
+        settings["entropy_coef"] = ENTROPY_COEF[mode]
+        settings["learning_rate"] = 1e-3
+        settings["mirror"] = 0.0
+        settings.update({key: None for key in START_SETTINGS})
     return settings
 
 
