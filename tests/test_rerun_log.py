@@ -121,12 +121,10 @@ def test_serve_streams_on_localhost_only(tmp_path):
 def test_recording_stops_at_its_size_cap(tmp_path):
     """A tiny cap: logging stops once the file passes it, says so in the recording, and the
     simulation keeps stepping (log_step after the cap is a no-op)."""
-    from tumbler_app.app.rerun_log import SIZE_CHECK_BATCHES
-
     path = tmp_path / "capped.rrd"
     sim = LiveSimulation({"hind": hold_pose_policy}, "hind", "plane")
     logger = RerunLogger("file", path, max_mb=0.001)      # 1 kB: passed within the first check
-    for _ in range((SIZE_CHECK_BATCHES + 5) * BATCH_STEPS):
+    for _ in range(5 * BATCH_STEPS):
         logger.log_step(sim.step([0.0, 0.0, 0.0]))
     assert logger.capped and not logger.enabled
     size = path.stat().st_size
@@ -171,7 +169,7 @@ def test_the_recording_grows_slowly(tmp_path):
     sim = LiveSimulation({"hind": hold_pose_policy}, "hind", "plane")
     logger = RerunLogger("file", path)
     logger.log_model(sim.model, sim.ground)
-    logger.rec.flush()
+    logger.sync()
     static = path.stat().st_size
     steps = 10 * BATCH_STEPS
     for _ in range(steps):

@@ -38,6 +38,7 @@ EVENT_NOTICES = {
     "mode": ("Mode switched", "blue"),
     "terrain": ("Terrain changed", "blue"),
     "checkpoint": ("Checkpoint swapped", "blue"),
+    "policy": ("Policy failed", "red"),
 }
 
 
@@ -65,6 +66,8 @@ class TumblerApp:
                                         brand_color=(20, 110, 140))
         self.server.gui.set_panel_label("TumblerNet · Unitree Go1")
         self.notifier = Notifier(self.server)
+        self.rerun.on_stop = lambda text: self.notifier.show("Rerun logging stopped", text, color="red",
+                                                             seconds=None, sticky=True)
         self.inbox = Inbox()
         self.readouts = Readouts(self.server)
         # the picker lists every *.pt under the checkpoints folder (that of <mode>.pt unless given)
@@ -427,6 +430,7 @@ class TumblerApp:
                 self._replay_readout = self.replay.index
                 self.readouts.show_replay(self.replay.reports_until_now(self.readouts.history_steps))
             self.readouts.refresh(self._status())
+        self.rerun.poll()          # the .rrd flushed at least once a second, paused too
 
     def _handle(self, report: StepReport) -> None:
         self.last_report = report

@@ -198,6 +198,9 @@ def load_file(mode: str, path: Path) -> ModeCheckpoint:
     from ..learn.checkpoint import load_policy
 
     entry = ModeCheckpoint(mode, Path(path))
+    if not entry.path.is_file():       # listed when the server started, gone (or moved) since
+        entry.problem = f"{entry.path.name} is no longer there ({entry.path} was removed or renamed)"
+        return entry
     try:
         policy = load_policy(entry.path)
     except Exception as exc:  # noqa: BLE001

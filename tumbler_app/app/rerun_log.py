@@ -20,7 +20,9 @@ so a step costs one row per entity (every row carries a row id and both timeline
 from __future__ import annotations
 
 import logging
+import time
 from pathlib import Path
+from typing import Callable
 
 import mujoco
 import numpy as np
@@ -28,6 +30,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ..robot import names
+from .rrd_file import RrdFile
 from .simulation import Event, StepReport
 
 log = logging.getLogger(__name__)
@@ -36,9 +39,12 @@ ESTIMATE_RGB, TRUTH_RGB = (255, 140, 0), (30, 120, 255)
 AXES = "xyz"
 TARGETS = ("file", "serve", "off")
 BATCH_STEPS = 50           # 1 s of steps per send: a live viewer lags by at most that
-SIZE_CHECK_BATCHES = 50    # look at the .rrd size every 10 s of simulation
+# Queued steps go out, and on into the file, at least this often on the wall clock (also slowed
+# down or paused), so a SIGKILL loses less than a second of the recording.
+FLUSH_S = 0.9
+FLUSH_TIMEOUT_S = 5.0      # a sink that takes longer to accept a flush has failed
 PAIRED = [f"velocity/{a}" for a in AXES] + [f"com_cop/{a}" for a in AXES] + ["theta", "handle"]
-EVENT_LEVELS = {"fall": "WARN", "unstable": "ERROR", "push": "INFO", "mode": "INFO"}
+EVENT_LEVELS = {"fall": "WARN", "unstable": "ERROR", "policy": "ERROR", "push": "INFO", "mode": "INFO"}
 
 
 def blueprint() -> rrb.Blueprint:
@@ -59,7 +65,8 @@ def blueprint() -> rrb.Blueprint:
 
 class RerunLogger:
     """target: 'file' (an .rrd), 'serve' (the .rrd and a gRPC server on 127.0.0.1 that a Rerun
-    viewer connects to), or 'off'."""
+    viewer connects to), or 'off'.  When the file cannot be written any more (disk full, deleted)
+    or reaches its cap, logging stops by itself: the reason goes to the log and to `on_stop`."""
 
     def __init__(self, target: str, rrd_path: Path | str, grpc_port: int = 9876, max_mb: float | None = 1000.0):
         if target not in TARGETS:
@@ -72,21 +79,28 @@ class RerunLogger:
         # the log and the recording) instead of filling the disk.
         self.max_bytes = None if max_mb is None else int(max_mb * 1e6)
         self.capped = False
-        self._batches = 0
+        self.stopped: str | None = None      # why logging stopped by itself
+        self.on_stop: Callable[[str], None] | None = None   # the app shows the reason in every tab
         self.viewer_url: str | None = None
         self.rec: rr.RecordingStream | None = None
+        self._file: RrdFile | None = None
         self._pending: list[StepReport] = []
+        self._last_flush = time.monotonic()
         self._bodies: list[str] = []
         if target == "off":
             return
         self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = RrdFile(self.rrd_path)
         self.rec = rr.RecordingStream("tumbler_serve")
-        sinks = [rr.FileSink(str(self.rrd_path))]
+        sinks = [self._file.sink()]
         if target == "serve":
             server = rr.GrpcServerSink(bind_ip="127.0.0.1", port=grpc_port)
             self.viewer_url = server.uri
             sinks.append(server)
-        self.rec.set_sinks(*sinks, default_blueprint=blueprint())
+        try:
+            self.rec.set_sinks(*sinks, default_blueprint=blueprint())
+        finally:
+            self._file.attached()
         self._log_styles()
 
     @property
@@ -135,15 +149,45 @@ class RerunLogger:
             self.log_event(event)
         if len(self._pending) >= BATCH_STEPS:
             self.flush()
+        else:
+            self.poll()
+
+    def poll(self) -> None:
+        """Once per loop tick: flush when FLUSH_S has passed, and stop if the file has failed."""
+        if self.rec is None:
+            return
+        if self._file is not None and self._file.problem:
+            self._give_up(self._file.problem)
+        elif time.monotonic() - self._last_flush >= FLUSH_S:
+            self.flush()
 
     def flush(self) -> None:
-        if self.rec is None or not self._pending:
+        """Send the queued steps and push everything logged so far into the file."""
+        if self.rec is None:
             return
-        self._batches += 1
-        if self._batches % SIZE_CHECK_BATCHES == 0 and self._over_cap():
-            self._stop_at_cap(self._pending[-1])
+        self._last_flush = time.monotonic()
+        try:
+            if self._pending and self._over_cap():
+                self._stop_at_cap(self._pending[-1])
+                return
+            self._send(self._pending)
+            self._pending = []
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except Exception as exc:  # noqa: BLE001 - rerun raises assorted errors; logging stops, the app runs on
+            self._give_up(f"Rerun logging failed: {type(exc).__name__}: {exc}")
             return
-        steps, self._pending = self._pending, []
+        if self._file is not None and self._file.problem:
+            self._give_up(self._file.problem)
+
+    def sync(self) -> None:
+        """Flush, and wait until the file holds it all (tests, reading the file while it grows)."""
+        self.flush()
+        if self._file is not None:
+            self._file.sync()
+
+    def _send(self, steps: list[StepReport]) -> None:
+        if not steps:
+            return
         times = [rr.TimeColumn("step", sequence=[r.step for r in steps]),
                  rr.TimeColumn("sim_time", duration=[r.sim_time for r in steps])]
 
@@ -191,10 +235,7 @@ class RerunLogger:
                                                      vectors=force.reshape(-1, 3)).partition([4] * k))
 
     def _over_cap(self) -> bool:
-        if self.max_bytes is None:
-            return False
-        self.rec.flush()
-        return self.rrd_path.is_file() and self.rrd_path.stat().st_size >= self.max_bytes
+        return self.max_bytes is not None and self._file is not None and self._file.bytes_written >= self.max_bytes
 
     def _stop_at_cap(self, last: StepReport) -> None:
         text = (f"{self.rrd_path} reached its {self.max_bytes / 1e6:.0f} MB cap; Rerun logging stopped "
@@ -206,6 +247,27 @@ class RerunLogger:
         self._pending = []
         self.capped = True
         self.close()
+        self._stopped(text)
+
+    def _give_up(self, problem: str) -> None:
+        """The file (or a sink) failed: drop the recording, keep the app running, say so."""
+        text = f"{problem}; Rerun logging stopped, the simulation goes on (restart tumbler serve to record again)"
+        log.error(text)
+        self._pending = []
+        rec, self.rec = self.rec, None
+        try:
+            if rec is not None:
+                rec.disconnect()    # the pipe still drains, so this cannot hang on the failed file
+        except Exception:  # noqa: BLE001 - already failed; the reason is logged above
+            log.debug("disconnecting the failed recording", exc_info=True)
+        if self._file is not None:
+            self._file.close()
+        self._stopped(text)
+
+    def _stopped(self, text: str) -> None:
+        self.stopped = text
+        if self.on_stop is not None:
+            self.on_stop(text)
 
     def log_event(self, e: Event) -> None:
         if self.rec is None:
@@ -224,9 +286,11 @@ class RerunLogger:
     def close(self) -> None:
         if self.rec is not None:
             self.flush()
-            self.rec.flush()
-            self.rec.disconnect()
-            self.rec = None
+        if self.rec is not None:
+            rec, self.rec = self.rec, None
+            rec.disconnect()
+        if self._file is not None:
+            self._file.close()
 
 
 def _primitive(model: mujoco.MjModel, g: int):

@@ -5,7 +5,9 @@
     tumbler serve --rerun serve           # also stream to a Rerun viewer on 127.0.0.1:9876
 
 Every problem a user can fix (missing or broken checkpoint, port in use, unwritable .rrd path)
-ends with one message saying what to do and exit status 2."""
+ends with one message saying what to do and exit status 2.  SIGTERM and Ctrl-C stop it cleanly
+(exit status 0, the .rrd complete); the .rrd is flushed at least once a second, so even a SIGKILL
+leaves a readable file missing less than the last second."""
 from __future__ import annotations
 
 import argparse
@@ -136,16 +138,29 @@ def run_serve(args: argparse.Namespace) -> int:
         return _fail(f"{exc}; choose another --port")
     app.set_speed(args.speed)
     app.panel.speed.value = f"{args.speed:g}x"
+    previous = _stop_on_signals(app) if threading.current_thread() is threading.main_thread() else {}
     _announce(app, args, rerun)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, lambda *_: app.stop())   # `docker stop` ends the loop cleanly
     try:
         app.run(max_seconds=args.max_seconds)
     except KeyboardInterrupt:
         print("stopping", file=sys.stderr)
     finally:
         app.close()
+        for signum, handler in previous.items():    # run_serve called in-process (tests) leaves them as found
+            signal.signal(signum, handler)
     return 0
+
+
+def _stop_on_signals(app) -> dict:
+    """SIGTERM (`docker stop`) and Ctrl-C end the loop between two ticks, so nothing is cut off
+    mid-step and the .rrd gets closed; a second Ctrl-C while shutting down interrupts as usual."""
+    def stop(signum, _frame) -> None:
+        print(f"stopping ({signal.Signals(signum).name})", file=sys.stderr, flush=True)
+        if signum == signal.SIGINT:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        app.stop()
+
+    return {signum: signal.signal(signum, stop) for signum in (signal.SIGTERM, signal.SIGINT)}
 
 
 def _is_loopback(host: str) -> bool:

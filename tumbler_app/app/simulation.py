@@ -18,6 +18,7 @@ from ..sim.getup import GetUpHandover
 from ..sim.modes import COMMAND_RANGES, VIA_QUAD_S, get_mode, heading_yaw
 from ..sim.spawn import place_on_ground
 from ..sim.observations import COMMAND_SCALE, OBS_DIM
+from .policy_guard import GuardedController
 from .scene import BalanceMarkers
 
 PUSH_MAX = 3.0                 # m/s: the strongest velocity kick the UI offers
@@ -296,6 +297,10 @@ class LiveSimulation:
         self._track_falls(truth)
         if self._via_quad is not None and self.sim_time >= self._via_quad[1]:
             self._switch(self._via_quad[0])
+        fault = self.controller.take_fault()
+        if fault is not None:   # the policy raised or returned NaN: this step held the default pose
+            self._emit("policy", f"{self.mode} policy failed ({fault}): robot reset", error=fault)
+            self.reset("policy failed")
         if self._unstable():
             self._emit("unstable", "simulation went unstable (NaN or huge velocity): robot reset")
             self.reset("unstable")
@@ -310,7 +315,7 @@ class LiveSimulation:
         self.ground = GroundHeight(spec, self.model)
         self.index = RobotIndex.of(self.model)
         self.trunk_id = self.index.body_ids[names.TRUNK]
-        self.controller = control.Controller(self.model, self.policies[self.mode])
+        self.controller = GuardedController(self.model, self.policies[self.mode])
         self.model_version += 1
 
     def base_rotation(self) -> np.ndarray:
