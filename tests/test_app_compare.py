@@ -117,6 +117,29 @@ def test_side_by_side_can_be_switched_off_and_on_from_the_ui(app):
     assert app.compare.label == "ablation-350/tumbler_s1.pt" and app.compare.last_report.step == 3
 
 
+def test_the_compare_robot_has_its_own_entities_in_the_rerun_recording(port, tmp_path):
+    from test_rerun_log import read_columns
+    from tumbler_app.app.rerun_log import RerunLogger
+    path = tmp_path / "side_by_side.rrd"
+    app = TumblerApp(load_all(CHECKPOINTS), "quad", "plane", port=port, rerun=RerunLogger("file", path),
+                     compare=load_file("quad", VANILLA))
+    poses = []
+    try:
+        for _ in range(60):
+            app.tick()
+            poses.append((app.compare.last_report.step, app.compare.last_report.body_pos[0].copy()))
+    finally:
+        app.close()
+    columns = read_columns(path)
+    second, first = columns["/world/compare/robot/trunk"], columns["/world/robot/trunk"]
+    assert second["step"] == [step for step, _ in poses]
+    for k, (_, trunk) in enumerate(poses):     # the second robot's trunk, as its simulation had it
+        np.testing.assert_allclose(second["Transform3D:translation"][k][0], trunk, atol=1e-6)
+    gap = np.subtract(second["Transform3D:translation"][-1][0], first["Transform3D:translation"][-1][0])
+    np.testing.assert_allclose(gap[:2], OFFSET_M, atol=0.1)
+    assert len(columns["/compare/velocity/x"]["step"]) == 60 and "/world/compare/com_cop" in columns
+
+
 @pytest.mark.parametrize("setup, message", [
     (lambda d: d / "missing.pt", "no such file"),
     (lambda d: (d / "broken.pt").write_bytes(b"not a checkpoint") and d / "broken.pt", "could not be loaded"),

@@ -78,6 +78,7 @@ class TumblerApp:
                                   self.checkpoint_files, self.checkpoint_dir,
                                   compare=compare.path if compare is not None else None)
         self.scene = RobotScene(self.server, self.sim.model)
+        self.rerun.log_model(self.sim.model, self.sim.ground)   # the robot's geoms; re-logged with each terrain
         self.compare: CompareRobot | None = None       # side-by-side mode's second robot
         self.compare_scene: RobotScene | None = None
         self._compare_replay: Replay | None = None
@@ -163,6 +164,7 @@ class TumblerApp:
             self.compare = CompareRobot(entry, self.sim, self.panel._label(entry.path))
             self.compare_scene = self.scene.twin(self.compare.sim.model)
             self.compare_scene.set_see_through(self._see_through)
+            self.rerun.log_model(self.compare.sim.model, robot="compare/")
             self.sim.reset("side by side")      # both start together
         self.scene.set_view(SIDE_BY_SIDE_CAMERA_OFFSET if entry is not None else CAMERA_OFFSET)
         self.replay_buffer.clear()
@@ -454,6 +456,7 @@ class TumblerApp:
     def _handle_compare(self, report: StepReport) -> None:
         """The compare robot's step: its events in the log (marked "compare:"), its push arrows."""
         self.readouts.add_events(report.events)
+        self.rerun.log_step(report, robot="compare/")
         for event in report.events:
             self.events.append(event)
             log.info("event: %s", event.text)
@@ -479,6 +482,7 @@ class TumblerApp:
             self.compare.model_version = self.compare.sim.model_version
             self.compare_scene.rebuild(self.compare.sim.model)
             self.compare_scene.set_see_through(self._see_through)
+            self.rerun.log_model(self.compare.sim.model, robot="compare/")
         if self.sim.model_version == self._model_version:
             return False
         self._model_version = self.sim.model_version

@@ -1,6 +1,6 @@
 """The live robot's controller, with a policy call that cannot stop the loop.
 
-A checkpoint's policy that raises, or answers with NaN or inf (or the wrong shape), drives nothing:
+A checkpoint's policy that raises, or answers with a NaN or inf action (or the wrong shape), drives nothing:
 that step holds the default pose (action 0, estimates 0) and the failure waits in `take_fault` for
 the simulation, which resets the robot and says so.  A policy that goes on failing is reported
 once, not every step, until it works again or another policy takes over."""
@@ -33,8 +33,9 @@ class GuardedController(control.Controller):
             if action.shape != (1, 12) or estimate.shape != (1, ob.ESTIMATE_DIM):
                 raise BadOutput(f"returned shapes {action.shape} and {estimate.shape}, "
                                  f"not (1, 12) and (1, {ob.ESTIMATE_DIM})")
-            if not (np.isfinite(action).all() and np.isfinite(estimate).all()):
-                raise BadOutput("returned NaN or inf")
+            # the estimate may be NaN: a policy without an estimator (vanilla) has none to give
+            if not np.isfinite(action).all():
+                raise BadOutput("returned a NaN or inf action")
         except Exception as exc:  # noqa: BLE001 - any policy failure holds the pose and is reported
             if not self.failing:
                 self._fault = f"{type(exc).__name__}: {exc}"

@@ -16,6 +16,7 @@ so a step costs one row per entity (every row carries a row id and both timeline
   world/balance                       CoM and CoP points; world/com_cop: true and estimated arrows
   world/contact_forces                ground force arrows at the feet (1 m per 200 N)
   world/pushes                        an arrow at the trunk for each push, at its time
+Side by side's second robot has the same entities under compare/ and world/compare/.
 """
 from __future__ import annotations
 
@@ -44,6 +45,7 @@ BATCH_STEPS = 50           # 1 s of steps per send: a live viewer lags by at mos
 FLUSH_S = 0.9
 FLUSH_TIMEOUT_S = 5.0      # a sink that takes longer to accept a flush has failed
 PAIRED = [f"velocity/{a}" for a in AXES] + [f"com_cop/{a}" for a in AXES] + ["theta", "handle"]
+ROBOTS = ("", "compare/")    # entity prefixes: the first robot, side by side's second
 EVENT_LEVELS = {"fall": "WARN", "unstable": "ERROR", "policy": "ERROR", "push": "INFO", "mode": "INFO"}
 
 
@@ -84,9 +86,9 @@ class RerunLogger:
         self.viewer_url: str | None = None
         self.rec: rr.RecordingStream | None = None
         self._file: RrdFile | None = None
-        self._pending: list[StepReport] = []
+        self._pending: dict[str, list[StepReport]] = {}     # per robot: "" the first, "compare/" the second
         self._last_flush = time.monotonic()
-        self._bodies: list[str] = []
+        self._bodies: dict[str, list[str]] = {}
         if target == "off":
             return
         self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
@@ -110,44 +112,49 @@ class RerunLogger:
     def _log_styles(self) -> None:
         rec = self.rec
         pair = rr.SeriesLines(colors=[ESTIMATE_RGB, TRUTH_RGB], names=["estimate", "truth"])
-        for path in PAIRED:
-            rec.log(path, pair, static=True)
-        rec.log("command", rr.SeriesLines(names=["vx", "vy", "yaw rate"]), static=True)
-        rec.log("action", rr.SeriesLines(names=list(names.JOINTS)), static=True)
-        rec.log("joint_pos", rr.SeriesLines(names=list(names.JOINTS)), static=True)
+        for robot in ROBOTS:
+            for path in PAIRED:
+                rec.log(robot + path, pair, static=True)
+            rec.log(robot + "command", rr.SeriesLines(names=["vx", "vy", "yaw rate"]), static=True)
+            rec.log(robot + "action", rr.SeriesLines(names=list(names.JOINTS)), static=True)
+            rec.log(robot + "joint_pos", rr.SeriesLines(names=list(names.JOINTS)), static=True)
 
-    def log_model(self, model: mujoco.MjModel, ground=None) -> None:
+    def log_model(self, model: mujoco.MjModel, ground=None, robot: str = "") -> None:
         """The robot's geoms under their bodies and the ground, static: logged once per model (a
-        terrain change builds a new one), so each step only adds the body poses."""
+        terrain change builds a new one), so each step only adds the body poses.  `robot`
+        "compare/" is side by side's second robot, under world/compare/ (the ground is the first's)."""
         if self.rec is None:
             return
         rec = self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self._bodies = []
+        bodies = self._bodies[robot] = []
         for b in range(1, model.nbody):
-            self._bodies.append(f"world/robot/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or b}")
+            bodies.append(f"world/{robot}robot/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or b}")
         for g in range(model.ngeom):
             body = model.geom_bodyid[g]
             if body == 0:
                 continue
-            path = f"{self._bodies[body - 1]}/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or g}"
+            path = f"{bodies[body - 1]}/{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or g}"
             shape = _primitive(model, g)
             if shape is None:
                 continue
             w, x, y, z = model.geom_quat[g]
             rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=[x, y, z, w]), static=True)
             rec.log(path, shape, static=True)
-        rec.log("world/terrain", _terrain_mesh(ground), static=True)
+        if not robot:
+            rec.log("world/terrain", _terrain_mesh(ground), static=True)
 
-    def log_step(self, r: StepReport) -> None:
+    def log_step(self, r: StepReport, robot: str = "") -> None:
         """Queue one control step; steps go out in columns of BATCH_STEPS (one call per entity
-        per batch instead of one per value: logging stays a small share of the 20 ms budget)."""
+        per batch instead of one per value: logging stays a small share of the 20 ms budget).
+        `robot` "compare/" puts side by side's second robot under compare/ and world/compare/."""
         if self.rec is None:
             return
-        self._pending.append(r)
+        pending = self._pending.setdefault(robot, [])
+        pending.append(r)
         for event in r.events:
             self.log_event(event)
-        if len(self._pending) >= BATCH_STEPS:
+        if len(pending) >= BATCH_STEPS:
             self.flush()
         else:
             self.poll()
@@ -167,11 +174,13 @@ class RerunLogger:
             return
         self._last_flush = time.monotonic()
         try:
-            if self._pending and self._over_cap():
-                self._stop_at_cap(self._pending[-1])
+            queued = [steps for steps in self._pending.values() if steps]
+            if queued and self._over_cap():
+                self._stop_at_cap(queued[0][-1])
                 return
-            self._send(self._pending)
-            self._pending = []
+            for robot, steps in self._pending.items():
+                self._send(steps, robot)
+            self._pending = {}
             self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001 - rerun raises assorted errors; logging stops, the app runs on
             self._give_up(f"Rerun logging failed: {type(exc).__name__}: {exc}")
@@ -185,7 +194,7 @@ class RerunLogger:
         if self._file is not None:
             self._file.sync()
 
-    def _send(self, steps: list[StepReport]) -> None:
+    def _send(self, steps: list[StepReport], robot: str = "") -> None:
         if not steps:
             return
         times = [rr.TimeColumn("step", sequence=[r.step for r in steps]),
@@ -196,7 +205,7 @@ class RerunLogger:
             column = rr.Scalars.columns(scalars=values.ravel())
             if values.shape[1] > 1:
                 column = column.partition([values.shape[1]] * len(steps))
-            self.rec.send_columns(path, indexes=times, columns=column)
+            self.rec.send_columns(robot + path, indexes=times, columns=column)
 
         for i, a in enumerate(AXES):
             send(f"velocity/{a}", [(r.velocity_estimate[i], r.velocity_true[i]) for r in steps])
@@ -207,30 +216,30 @@ class RerunLogger:
         send("action", [r.action for r in steps])
         send("joint_pos", [r.joint_pos for r in steps])
         send("upright", [float(r.upright) for r in steps])
-        self._send_world(steps, times)
+        self._send_world(steps, times, robot)
 
-    def _send_world(self, steps: list, times: list) -> None:
+    def _send_world(self, steps: list, times: list, robot: str = "") -> None:
         """Body poses, balance points and arrows and foot forces of a batch, one chunk per entity."""
-        rec, k = self.rec, len(steps)
-        if len(self._bodies) == len(steps[0].body_pos):
+        rec, k, bodies, world = self.rec, len(steps), self._bodies.get(robot, []), f"world/{robot}"
+        if len(bodies) == len(steps[0].body_pos):
             pos = np.stack([r.body_pos for r in steps]).astype(np.float32)           # (k, nb, 3)
             quat = np.stack([r.body_quat for r in steps])[:, :, [1, 2, 3, 0]].astype(np.float32)
-            for i, path in enumerate(self._bodies):
+            for i, path in enumerate(bodies):
                 rec.send_columns(path, indexes=times,
                                  columns=rr.Transform3D.columns(translation=pos[:, i], quaternion=quat[:, i]))
         markers = [r.markers for r in steps]
         points = np.stack([[m.com, m.cop] for m in markers]).astype(np.float32)       # (k, 2, 3)
-        rec.send_columns("world/balance", indexes=times,
+        rec.send_columns(f"{world}balance", indexes=times,
                          columns=rr.Points3D.columns(positions=points.reshape(-1, 3)).partition([2] * k))
         origins = np.repeat(points[:, 1:2], 2, axis=1)
         vectors = np.stack([[m.com_cop_true, np.nan_to_num(m.com_cop_estimate)] for m in markers]).astype(np.float32)
-        rec.send_columns("world/com_cop", indexes=times,
+        rec.send_columns(f"{world}com_cop", indexes=times,
                          columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3),
                                                      vectors=vectors.reshape(-1, 3)).partition([2] * k))
         feet = np.stack([r.feet_pos for r in steps]).astype(np.float32)
         force = np.zeros_like(feet)
         force[:, :, 2] = np.stack([r.feet_force for r in steps]) / 200.0
-        rec.send_columns("world/contact_forces", indexes=times,
+        rec.send_columns(f"{world}contact_forces", indexes=times,
                          columns=rr.Arrows3D.columns(origins=feet.reshape(-1, 3),
                                                      vectors=force.reshape(-1, 3)).partition([4] * k))
 
@@ -244,7 +253,7 @@ class RerunLogger:
         self.rec.set_time("step", sequence=last.step)
         self.rec.set_time("sim_time", duration=last.sim_time)
         self.rec.log("events", rr.TextLog(f"[rerun] {text}", level="WARN"))
-        self._pending = []
+        self._pending = {}
         self.capped = True
         self.close()
         self._stopped(text)
@@ -253,7 +262,7 @@ class RerunLogger:
         """The file (or a sink) failed: drop the recording, keep the app running, say so."""
         text = f"{problem}; Rerun logging stopped, the simulation goes on (restart tumbler serve to record again)"
         log.error(text)
-        self._pending = []
+        self._pending = {}
         rec, self.rec = self.rec, None
         try:
             if rec is not None:
