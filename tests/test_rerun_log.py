@@ -21,7 +21,7 @@ def read_columns(path):
     """entity path -> {column: list}, over the non-static chunks: the component columns, `step`,
     and `sim_time` in seconds."""
     out: dict = {}
-    for chunk in rrc.RrdReader(path).store().stream().to_chunks():
+    for chunk in rrc.RrdReader(path).stream().to_chunks():
         if chunk.is_static:
             continue
         batch = chunk.to_record_batch()
@@ -155,7 +155,7 @@ def test_every_body_has_a_pose_at_every_step_and_the_trunk_is_the_simulations(re
 
 
 def test_the_robot_geoms_and_the_ground_are_in_the_recording_once(recording):
-    static = {c.entity_path for c in rrc.RrdReader(recording).store().stream().to_chunks() if c.is_static}
+    static = {c.entity_path for c in rrc.RrdReader(recording).stream().to_chunks() if c.is_static}
     assert "/world/terrain" in static and "/world/robot/trunk/trunk_box" in static
     columns = read_columns(recording)
     forces = np.array(columns["/world/contact_forces"]["Arrows3D:vectors"][-1])   # 4 feet, the last step
@@ -177,3 +177,27 @@ def test_the_recording_grows_slowly(tmp_path):
     logger.close()
     rate = (path.stat().st_size - static) / (steps * 0.02)
     assert rate < 110e3, f"{rate / 1e3:.0f} KB/s"
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) / 1024 for line in f if line.startswith("VmRSS"))
+
+
+def test_logging_for_minutes_does_not_grow_the_process(tmp_path):
+    """Two minutes of simulated steps into a file: the process keeps its size (rerun's file
+    footer index, kept in memory until the end, used to grow it by megabytes a minute)."""
+    sim = LiveSimulation({"hind": hold_pose_policy, "quad": hold_pose_policy}, "hind", "plane")
+    logger = RerunLogger("file", tmp_path / "long.rrd")
+    logger.log_model(sim.model, sim.ground)
+    try:
+        for i in range(7500):
+            logger.log_step(sim.step([0.3, 0.0, 0.0]))
+            if i % 45 == 44:
+                logger.flush()                 # as the app does, once every 0.9 s
+            if i == 1499:
+                before = _rss_mb()             # after the allocator and rerun have warmed up
+        after = _rss_mb()                      # before close: a footer index is freed only there
+    finally:
+        logger.close()
+    assert after - before < 3.0, f"RSS grew {after - before:.1f} MB over 6000 logged steps"

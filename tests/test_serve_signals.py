@@ -93,7 +93,7 @@ def test_sigterm_and_ctrl_c_shut_down_cleanly_with_a_complete_rrd(serve, tmp_pat
     server.proc.send_signal(signum)
     assert server.proc.wait(timeout=60) == 0, server.output()
     assert f"stopping ({signal.Signals(signum).name})" in server.output()
-    assert rrc.RrdReader(rrd).blueprints()           # read through its footer: closed properly
+    assert rrc.RrdReader(rrd).blueprints()           # the blueprint, sent first, reads back
     steps = [s for _, batch in upright_batches(rrd) for s in batch]
     assert len(steps) > 10 and steps == list(range(1, len(steps) + 1))
 

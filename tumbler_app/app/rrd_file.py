@@ -52,7 +52,9 @@ class RrdFile:
 
     def sink(self) -> rr.FileSink:
         """A FileSink on this process's end of the pipe; call `attached` once set_sinks returned."""
-        return rr.FileSink(f"/proc/self/fd/{self._write_fd}")
+        # no footer: rerun keeps every chunk's index entry in memory until it writes the footer at
+        # the end, which grew the server by MBs a minute (docs/decisions.md, "No .rrd footer")
+        return rr.FileSink(f"/proc/self/fd/{self._write_fd}", write_footer=False)
 
     def attached(self) -> None:
         """rerun has opened the pipe itself; this end must close, or the copier never sees its end."""
