@@ -109,3 +109,29 @@ def test_a_mode_missing_at_start_can_be_picked_and_then_switched_to(app):
         app.tick()
     assert app.sim.mode in ("quad", "front")          # hind -> front goes down through quad first
     assert app.sim.pending_mode == "front" or app.sim.mode == "front"
+
+
+def _paper_card(mode: str, **success) -> dict:
+    terrains = {t: {"success_mean": {"200": 1.0, "1000": v}} for t, v in success.items()}
+    return {"mode": mode, "iterations": 10, "eval": {"paper": {"terrains": terrains}}}
+
+
+def test_a_terrain_where_another_file_measured_better_suggests_it(tmp_path, port, monkeypatch):
+    write_untrained_checkpoint(tmp_path, "hind", seed=1)
+    write_untrained_checkpoint(tmp_path, "quad", seed=2)
+    (tmp_path / "hind.json").write_text(json.dumps(_paper_card("hind", plane=0.97, uneven4=0.14)))
+    write_untrained_checkpoint(tmp_path / "robust", "hind", seed=3)
+    (tmp_path / "robust" / "hind.json").write_text(json.dumps(_paper_card("hind", plane=0.88, uneven4=0.44)))
+    app = TumblerApp(load_all(tmp_path), "hind", "plane", port=port)
+    shown = []
+    monkeypatch.setattr(app.notifier, "show", lambda title, body, **kw: shown.append((title, body)))
+    try:
+        app._set_terrain("uneven4")
+        tips = [body for title, body in shown if title.startswith("A better hind policy")]
+        assert len(tips) == 1 and "robust/hind.pt" in tips[0] and "0.44" in tips[0] and "0.14" in tips[0]
+        shown.clear()
+        app._set_terrain("plane")          # the file in use is the better one on flat ground
+        app._set_terrain("hills")          # measured by neither card
+        assert not [t for t, _ in shown if t.startswith("A better")]
+    finally:
+        app.close()

@@ -21,7 +21,7 @@ from .inbox import Inbox
 from .notices import Notifier
 from .pacing import RateMeter, RealTimeClock, check_speed, ticks_for
 from .panel import ControlPanel, PanelActions
-from .policies import ModeCheckpoint, load_file, survey
+from .policies import ModeCheckpoint, better_for_terrain, load_file, survey
 from .readouts import LoopStatus, Readouts
 from .replay import FALL_LEAD_S, LiveSnapshot, Replay, ReplayBuffer
 from .rerun_log import RerunLogger
@@ -271,6 +271,21 @@ class TumblerApp:
                 self.compare.set_terrain(self.sim.terrain)
         finally:
             self.panel.terrain.value = self.sim.terrain   # a failed change shows the terrain in use
+        self._suggest_checkpoint()
+
+    def _suggest_checkpoint(self) -> None:
+        """On a terrain where another file of the active mode measured clearly better (its card's
+        paper suite), say so: the default policies are the flat-ground ones."""
+        mode, terrain = self.sim.mode, self.sim.terrain
+        found = better_for_terrain(mode, terrain, self.checkpoints[mode], self.checkpoint_files)
+        if found is None:
+            return
+        f, value, current = found
+        now = f"{current:.2f}" if current is not None else "not measured"
+        self.notifier.show(f"A better {mode} policy for {terrain}",
+                           f"{f.label} stayed up in {value:.2f} of its paper-suite runs on {terrain} "
+                           f"(the one in use: {now}). Pick it under Checkpoints, or compare side by side.",
+                           color="blue", seconds=10.0)
 
     def set_speed(self, speed: float) -> None:
         """Pace the loop at `speed` x real time (pacing.SPEEDS)."""

@@ -99,6 +99,37 @@ def read_card(path: Path) -> tuple[dict | None, str | None]:
     return card, None
 
 
+PAPER_TERRAIN = {"slope": "slope20"}     # the app's terrain names where the paper suite's differ
+
+
+def paper_success(card: dict | None, terrain: str) -> float | None:
+    """The card's paper-suite success at its last step on `terrain` (None when not measured)."""
+    terrain = PAPER_TERRAIN.get(terrain, terrain)
+    try:
+        success = card["eval"]["paper"]["terrains"][terrain]["success_mean"]
+        return float(success[max(success, key=int)])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def better_for_terrain(mode: str, terrain: str, in_use: ModeCheckpoint, files: list,
+                       margin: float = 0.1) -> tuple[CheckpointFile, float, float | None] | None:
+    """The file of `mode` whose card measured the best paper-suite success on `terrain`, when it
+    beats the one in use by `margin` (or the one in use was never measured there): (file, its
+    success, the in-use file's)."""
+    current = paper_success(in_use.card, terrain) if in_use.available else None
+    best = None
+    for f in files:
+        if f.problem_for(mode) is not None or (in_use.available and f.path.resolve() == in_use.path.resolve()):
+            continue
+        value = paper_success(read_card(f.path.with_suffix(".json"))[0], terrain)
+        if value is not None and (best is None or value > best[1]):
+            best = (f, value)
+    if best is None or (current is not None and best[1] < current + margin):
+        return None
+    return best[0], best[1], current
+
+
 def load_all(directory: Path) -> dict[str, ModeCheckpoint]:
     return {mode: load_mode(Path(directory), mode) for mode in MODES}
 
