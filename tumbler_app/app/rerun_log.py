@@ -55,13 +55,16 @@ def blueprint() -> rrb.Blueprint:
         return rrb.TimeSeriesView(origin=origin, name=name)
 
     return rrb.Blueprint(rrb.Horizontal(
-        rrb.Spatial3DView(origin="world", name="robot"),
+        # the 3D view follows the trunk, as the browser's camera does
+        rrb.Spatial3DView(origin="world", name="robot",
+                          eye_controls=rrb.EyeControls3D(tracking_entity="world/robot/trunk")),
         rrb.Vertical(*[pair(f"velocity/{a}", f"body velocity {a} (m/s)") for a in AXES], name="velocity"),
         rrb.Vertical(*[pair(f"com_cop/{a}", f"CoM-CoP {a} (m)") for a in AXES], name="CoM-CoP"),
         rrb.Vertical(pair("theta", "VHIP angle theta (rad)"), pair("handle", "handle length (m)"),
                      pair("command", "command"), name="pendulum"),
         rrb.Vertical(pair("action", "actions"), pair("joint_pos", "joint positions (rad)"),
                      rrb.TextLogView(origin="events", name="events"), name="robot"),
+        column_shares=[3, 2, 2, 2, 2],
     ), collapse_panels=False)
 
 
@@ -320,8 +323,9 @@ def _primitive(model: mujoco.MjModel, g: int):
     return None
 
 
-def _terrain_mesh(ground, half: float = 12.0, step: float = 0.2) -> rr.Mesh3D:
-    """The ground as a mesh sampled every 20 cm from GroundHeight (a flat square without one)."""
+def _terrain_mesh(ground, half: float = 5.0, step: float = 0.1) -> rr.Mesh3D:
+    """The ground within 5 m of the start as a mesh sampled every 10 cm from GroundHeight (a flat
+    square without one): small enough that the 3D view opens framed on the robot."""
     x = np.arange(-half, half + 1e-9, step)
     gx, gy = np.meshgrid(x, x)
     gz = np.zeros_like(gx) if ground is None else ground(gx, gy)
