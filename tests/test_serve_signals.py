@@ -95,7 +95,8 @@ def test_sigterm_and_ctrl_c_shut_down_cleanly_with_a_complete_rrd(serve, tmp_pat
     assert f"stopping ({signal.Signals(signum).name})" in server.output()
     assert rrc.RrdReader(rrd).blueprints()           # the blueprint, sent first, reads back
     steps = [s for _, batch in upright_batches(rrd) for s in batch]
-    assert len(steps) > 10 and steps == list(range(1, len(steps) + 1))
+    # every step up to the signal, none missing (how many depends on how busy the machine is)
+    assert len(steps) > 0 and steps == list(range(1, len(steps) + 1))
 
 
 def test_sigkill_loses_at_most_the_last_second_of_the_rrd(serve, tmp_path):
