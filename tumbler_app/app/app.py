@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import viser
 
@@ -384,8 +385,7 @@ class TumblerApp:
                 if twin is not None and self.compare_scene is not None:
                     twin.seek(min(replay.index, len(twin.frames) - 1))
                     self.compare_scene.update(twin.data, twin.frame.report.markers)
-                trunk = replay.data.xpos[self.sim.trunk_id]
-                self.scene.center_on(trunk[:2], float(self.sim.ground(trunk[0], trunk[1])))
+                self._follow(replay.data, twin.data if twin is not None and self.compare_scene is not None else None)
             self.frame_rate.add()
 
     def _replay_text(self) -> str:
@@ -485,12 +485,18 @@ class TumblerApp:
         report = self.last_report
         with self.server.atomic():
             self.scene.update(self.sim.data, report.markers if report else None)
-            trunk = self.sim.data.xpos[self.sim.trunk_id]
             if self.compare is not None:
                 twin = self.compare.last_report
                 self.compare_scene.update(self.compare.sim.data, twin.markers if twin else None)
-            self.scene.center_on(trunk[:2], float(self.sim.ground(trunk[0], trunk[1])))
+            self._follow(self.sim.data, self.compare.sim.data if self.compare is not None else None)
         self.frame_rate.add()
+
+    def _follow(self, data: mujoco.MjData, twin: mujoco.MjData | None) -> None:
+        """Keep the robot, or side by side's two robots, in view: the camera follows their midpoint."""
+        xy = data.xpos[self.sim.trunk_id][:2]
+        if twin is not None:
+            xy = (xy + twin.xpos[self.sim.trunk_id][:2]) / 2
+        self.scene.center_on(xy, float(self.sim.ground(xy[0], xy[1])))
 
     def _sync_scene_with_model(self) -> bool:
         if self.compare is not None and self.compare.model_version != self.compare.sim.model_version:

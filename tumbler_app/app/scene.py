@@ -30,9 +30,9 @@ PUSH_ARROW_S = 1.5               # a click push's arrow stays this long (wall cl
 PUSH_ARROW_M_PER_MPS = 0.2       # its length per m/s of push, ending at the point pushed
 FOCUS = np.array([0.0, 0.0, 0.3])            # where every camera looks: the (shifted) robot
 CAMERA_OFFSET = np.array([0.9, -1.3, 0.45])   # initial view: from the front right, a little above
-# side by side: from further in front and a little to the left, so the compare robot (1 m to the
-# first one's right) shows beside it on the screen's left, clear of the control panel
-SIDE_BY_SIDE_CAMERA_OFFSET = np.array([3.0, 0.3, 0.9])
+# side by side: the camera follows the two robots' midpoint, from in front and a little to the
+# compare robot's side, so the pair shows left of centre, clear of the control panel
+SIDE_BY_SIDE_CAMERA_OFFSET = np.array([2.2, -0.9, 0.8])
 PAN_TOLERANCE_M = 0.01
 # A new tab reports its default camera before it applies the initial view; recentring on those
 # first reports would put the default view back, so each tab gets this long to settle.
