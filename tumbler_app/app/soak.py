@@ -4,7 +4,7 @@ The app serves on a free 127.0.0.1 port from a thread of this process; N headles
 make random, rate-limited, bounded use of every control (push buttons and strength, drive fields,
 modes, reset, terrain, pause and step).  Every `sample_s` it samples this process's RSS, the
 real-time factor over the interval (simulated / wall seconds), the frame rate and the error
-counts; at the end it writes JSON and a PNG plot."""
+counts; at the end it writes JSON and a PNG plot.  The tabs draw at CLIENT_FPS, not 60 fps."""
 from __future__ import annotations
 
 import json
@@ -23,6 +23,24 @@ CHROMIUM_ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swi
 ACTION_GAP_S = (1.5, 4.0)          # each tab acts this often: a busy user, not a flood
 SOAK_TERRAINS = ("plane", "slope", "uneven4", "soft", "hills")
 PUSH_ARROWS = ("↑", "↓", "←", "→")
+# The tabs share this machine's cores with the server, and software WebGL at the browser's 60 fps
+# takes them (a user's browser draws on its own machine): each tab draws at most CLIENT_FPS.
+CLIENT_FPS = 10
+THROTTLE_FRAMES_JS = """(() => {
+  const raf = window.requestAnimationFrame.bind(window), caf = window.cancelAnimationFrame.bind(window);
+  const pending = new Map(); let next = 1;
+  window.requestAnimationFrame = (cb) => {
+    const id = next++;
+    pending.set(id, setTimeout(() => pending.set(id, -raf((t) => { pending.delete(id); cb(t); })), %d));
+    return id;
+  };
+  window.cancelAnimationFrame = (id) => {
+    const h = pending.get(id);
+    if (h === undefined) return;
+    if (h < 0) caf(-h); else clearTimeout(h);
+    pending.delete(id);
+  };
+})();""" % (1000 // CLIENT_FPS)
 
 
 def add_soak_args(p) -> None:
@@ -58,6 +76,7 @@ class Tab:
     def __init__(self, browser, url: str, rng: random.Random):
         self.rng = rng
         self.page = browser.new_page(viewport={"width": 1024, "height": 640})
+        self.page.add_init_script(THROTTLE_FRAMES_JS)
         self.errors: list[str] = []
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.page.goto(url, wait_until="domcontentloaded", timeout=120_000)
