@@ -364,15 +364,11 @@ class TumblerApp:
         replay = self.replay
         shown = replay.index
         replay.advance(self._steps_per_tick)
-        for frame in replay.frames[shown + 1: replay.index + 1]:      # pushes played past
-            for event in frame.report.events:
-                if event.kind == "push":
-                    self._show_push(event)
-        if self._compare_replay is not None:
-            for frame in self._compare_replay.frames[shown + 1: replay.index + 1]:
-                for event in frame.report.events:
+        for played, scene in ((replay, self.scene), (self._compare_replay, self.compare_scene)):
+            for frame in played.frames[shown + 1: replay.index + 1] if played is not None else ():
+                for event in frame.report.events:      # pushes played past
                     if event.kind == "push":
-                        self._show_push(event, self.compare_scene)
+                        self._show_push(event, scene)
         self.panel.show_replay(True, replay.seconds_from_end, replay.duration, replay.playing)
         # a frame stopped on (scrubbed to, or the end) is always drawn; one played past may be skipped
         behind = replay.playing and self.clock.behind() >= CONTROL_DT
