@@ -27,14 +27,11 @@ def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints):
     assert out.with_suffix(".png").stat().st_size > 5_000
     assert len(result["samples"]) >= 4 and result["actions"] >= 1
     assert result["server_exceptions"] == 0, result["exception_messages"]
-    # the CI bars are rtf_min >= 0.9 and an RSS slope < 5 MB/min; on this 2-core machine
-    # two software-WebGL tabs measured 0.66-0.81 and ~7 MB/min, and a click that timed out under
-    # that load counts as a client error (docs/decisions.md, "Soak"): the figures are printed, the
-    # test holds the server to serving without exceptions or a stall
+    # the CI bars; client errors (a click that timed out on the loaded machine) are printed
     print(f"soak: rtf_min {result['rtf_min']}, rss slope {result['rss_slope_mb_per_min']} MB/min, "
           f"{result['errors']} client errors {result['error_messages'][:3]}")
-    assert result["rtf_min"] is None or result["rtf_min"] >= 0.4, result["samples"]
-    assert result["rss_slope_mb_per_min"] < 30.0, result["samples"]
+    assert result["rtf_min"] is not None and result["rtf_min"] >= 0.9, result["samples"]
+    assert result["rss_slope_mb_per_min"] < 5.0, result["samples"]
 
 
 @pytest.mark.parametrize("argv", [["--clients", "0"], ["--minutes", "-1"]])

@@ -90,6 +90,7 @@ class TumblerApp:
         self.clock = RealTimeClock(CONTROL_DT)
         self.sim_rate, self.frame_rate = RateMeter(), RateMeter()
         self.paused = False
+        self.held_ticks = 0           # loop ticks that did not advance the live run
         self._single_steps = 0
         self._see_through = True
         self._next_readout = 0.0
@@ -433,6 +434,8 @@ class TumblerApp:
                 if self.compare is not None:
                     self._handle_compare(self.compare.step(command))
             stepped = True
+        if not stepped:
+            self.held_ticks += 1      # paused or replaying: `tumbler soak` rates such intervals apart
         # Drawing is skipped while the loop runs late, so physics keeps real time first.
         if (stepped or rebuilt) and self.replay is None and self.clock.behind() < CONTROL_DT:
             self._draw()

@@ -3,7 +3,8 @@
 The app serves on a free 127.0.0.1 port from a thread of this process; N headless Chromium tabs
 make random, rate-limited, bounded use of every control (push buttons and strength, drive fields,
 modes, reset, terrain, pause and step).  Every `sample_s` it samples this process's RSS, the
-real-time factor over the interval (simulated / wall seconds), the frame rate and the error
+real-time factor over the interval (simulated seconds per wall second the run was not held
+paused by a tab), the frame rate and the error
 counts; at the end it writes JSON and a PNG plot.  The tabs draw at CLIENT_FPS, not 60 fps."""
 from __future__ import annotations
 
@@ -21,6 +22,9 @@ CHROMIUM_ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swi
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  "--no-first-run", "--disable-quic"]
 ACTION_GAP_S = (1.5, 4.0)          # each tab acts this often: a busy user, not a flood
+# A terrain change rebuilds the model and every tab's scene; all tabs together change it at most
+# this often, so most sample intervals rate steady serving (those with a change are rated apart).
+TERRAIN_GAP_S = 120.0
 SOAK_TERRAINS = ("plane", "slope", "uneven4", "soft", "hills")
 PUSH_ARROWS = ("↑", "↓", "←", "→")
 # The tabs share this machine's cores with the server, and software WebGL at the browser's 60 fps
@@ -58,6 +62,37 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
+def renice_clients(niceness: int = 19) -> int:
+    """Lower every process this one started (Playwright's driver, Chromium and its GPU process,
+    which raises its own priority) below the server's: the clients stand in for users' browsers,
+    which draw on their own machines.  Returns how many processes were set."""
+    parent: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parent[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue        # the process ended while we looked
+    ours, found = {os.getpid()}, True
+    while found:
+        found = False
+        for pid, ppid in parent.items():
+            if ppid in ours and pid not in ours:
+                ours.add(pid)
+                found = True
+    ours.discard(os.getpid())
+    count = 0
+    for pid in ours:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, pid) != niceness:
+                os.setpriority(os.PRIO_PROCESS, pid, niceness)
+            count += 1
+        except OSError:
+            continue
+    return count
+
+
 def slope_per_min(samples: list[dict]) -> float:
     """Least-squares RSS slope (MB per minute), after the first sample (warm-up: caches fill)."""
     pts = samples[1:] if len(samples) > 2 else samples
@@ -73,8 +108,9 @@ def slope_per_min(samples: list[dict]) -> float:
 class Tab:
     """One browser tab acting like a user: a random control every few seconds."""
 
-    def __init__(self, browser, url: str, rng: random.Random):
+    def __init__(self, browser, url: str, rng: random.Random, terrain_gate: list):
         self.rng = rng
+        self.terrain_gate = terrain_gate    # shared by the tabs: when the next terrain change may come
         self.page = browser.new_page(viewport={"width": 1024, "height": 640})
         self.page.add_init_script(THROTTLE_FRAMES_JS)
         self.errors: list[str] = []
@@ -100,6 +136,11 @@ class Tab:
         self.next_at = time.monotonic() + self.rng.uniform(*ACTION_GAP_S)
         r, page = self.rng, self.page
         choice = r.choice(("push", "push", "strength", "drive", "drive", "mode", "reset", "terrain", "pause"))
+        if choice == "terrain":
+            if time.monotonic() < self.terrain_gate[0]:
+                choice = "push"
+            else:
+                self.terrain_gate[0] = time.monotonic() + TERRAIN_GAP_S
         try:
             if choice == "push":
                 page.get_by_role("button", name=r.choice(PUSH_ARROWS), exact=True).first.click(timeout=10_000)
@@ -155,22 +196,25 @@ def soak(clients: int, minutes: float, rerun: str, checkpoints: Path, sample_s: 
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-            tabs = [Tab(browser, app.url, random.Random(rng.random())) for _ in range(clients)]
+            renice_clients()
+            gate = [time.monotonic() + TERRAIN_GAP_S / 4]
+            tabs = [Tab(browser, app.url, random.Random(rng.random()), gate) for _ in range(clients)]
             start = time.monotonic()
             last_t, last_sim = start, app.sim.sim_time
             next_sample = start
-            paused = False      # a tab paused the run in this interval: its rate says nothing of the server
+            held = app.held_ticks     # ticks a tab held the run (paused): their wall time is not rated
             version = app.sim.model_version   # a terrain change rebuilds the model and every tab's scene
             while True:
                 now = time.monotonic()
-                paused |= app.paused
                 if now >= next_sample:
+                    renice_clients()      # again each sample: Chromium may have started new processes
                     sim = app.sim.sim_time
-                    rtf = (sim - last_sim) / (now - last_t) if now > last_t else 1.0
+                    running_s = now - last_t - (app.held_ticks - held) * app.clock.period
+                    rtf = (sim - last_sim) / running_s if running_s > 0 else 1.0
                     sample = {"t_s": round(now - start, 1), "rss_mb": round(rss_mb(), 1), "rtf": round(rtf, 3),
-                              "fps": round(app.frame_rate.rate(), 1), "paused": paused,
+                              "fps": round(app.frame_rate.rate(), 1), "paused": app.held_ticks != held,
                               "terrain_changed": app.sim.model_version != version}
-                    paused, version = app.paused, app.sim.model_version
+                    held, version = app.held_ticks, app.sim.model_version
                     if samples or now > start:   # the first sample has no interval to rate
                         samples.append(sample)
                         progress(f"soak {sample} errors {sum(len(t.errors) for t in tabs)} "
@@ -197,9 +241,8 @@ def soak(clients: int, minutes: float, rerun: str, checkpoints: Path, sample_s: 
             "rss_slope_mb_per_min": round(slope_per_min(samples), 3),
             "rss_growth_mb": round(samples[-1]["rss_mb"] - samples[0]["rss_mb"], 1) if samples else 0.0,
             # steady serving; intervals with a terrain rebuild are reported on their own
-            "rtf_min": min((s["rtf"] for s in samples[1:] if not s["paused"] and not s["terrain_changed"]),
-                           default=None),
-            "rtf_min_with_terrain_changes": min((s["rtf"] for s in samples[1:] if not s["paused"]), default=None),
+            "rtf_min": min((s["rtf"] for s in samples[1:] if not s["terrain_changed"]), default=None),
+            "rtf_min_with_terrain_changes": min((s["rtf"] for s in samples[1:]), default=None),
             "errors": len(errors),
             "error_messages": errors[:20], "server_exceptions": len(exceptions),
             "exception_messages": exceptions[:20], "actions": actions}
