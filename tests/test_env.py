@@ -393,3 +393,36 @@ def test_start_bank_refuses_bad_files_and_modes(tmp_path):
         make(mode="quad", start_bank=str(tmp_path / "missing.npz"))
     with pytest.raises(ValueError, match="quad envs only"):
         make(mode="hind", start_bank=str(wrong))
+
+
+def test_lift_over_bumps_in_closed_form():
+    """A foot whose ground is h above the base's tangent plane lifts the base by h; planes and
+    slopes move it not at all; a base on a bump with its feet off it comes down by h."""
+    from tumbler_app.robot import GroundHeight, parse_terrain
+    from tumbler_app.sim.spawn import lift_over_bumps
+    feet = np.array([[[0.19, 0.13, 0.0], [0.19, -0.13, 0.0], [-0.19, 0.13, 0.0], [-0.19, -0.13, 0.0]]])
+    base = np.zeros((1, 2))
+    for name in ("plane", "slope20"):
+        assert lift_over_bumps(GroundHeight(parse_terrain(name)), base, feet)[0] == pytest.approx(0.0, abs=1e-9)
+
+    class Bump:                      # flat, with a 3 cm block under the front left foot only
+        def __call__(self, x, y):
+            return np.where((np.abs(np.asarray(x) - 0.19) < 0.03) & (np.abs(np.asarray(y) - 0.13) < 0.03), 0.03, 0.0)
+
+        def normal(self, x, y):
+            return np.tile([0.0, 0.0, 1.0], (len(x), 1))
+    assert lift_over_bumps(Bump(), base, feet)[0] == pytest.approx(0.03)
+    # a base placed on the block with every foot beside it comes down onto the floor
+    assert lift_over_bumps(Bump(), np.array([[0.19, 0.13]]), feet + [0.3, 0.3, 0.0])[0] == pytest.approx(-0.03)
+
+
+@pytest.mark.parametrize("terrain", ["uneven4", "uneven8", "hills"])
+def test_stance_starts_on_uneven_ground_touch_it_with_the_feet_only(terrain):
+    """Placed by the height under the base alone, about a quarter of the paper suite's quad
+    agents on uneven4 started with a calf inside a bump and failed at step 0."""
+    env = make(mode="quad", num_envs=64, terrain=terrain, reset_shares=(1.0, 0.0, 0.0), pushes=False,
+               randomize=False, noise=False)
+    q = env._measure()
+    assert q["limb_contacts"].sum() == 0 and not q["trunk_contact"].any()
+    assert (q["feet_height"] > 0.0).all()                 # no foot centre below its ground
+    assert (q["feet_height"].min(axis=1) < 0.15).all()    # and no robot dropped from high up

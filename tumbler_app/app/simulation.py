@@ -16,7 +16,7 @@ from ..robot import GroundHeight, RobotIndex, build_model, names, parse_terrain
 from ..sim.timing import CONTROL_DT, MAX_QVEL
 from ..sim.getup import GetUpHandover
 from ..sim.modes import COMMAND_RANGES, VIA_QUAD_S, get_mode, heading_yaw
-from ..sim.spawn import place_on_ground
+from ..sim.spawn import lift_over_bumps, place_on_ground
 from ..sim.observations import COMMAND_SCALE, OBS_DIM
 from .policy_guard import GuardedController
 from .scene import BalanceMarkers
@@ -129,6 +129,11 @@ class LiveSimulation:
         d.qpos[self.index.qpos_adr] = names.DEFAULT_POSE
         d.ctrl[self.index.actuator_ids] = names.DEFAULT_POSE
         mujoco.mj_forward(m, d)
+        feet = np.array([d.site(f).xpos for f in names.FEET])[None]
+        lift = lift_over_bumps(self.ground, position[:, :2], feet)[0]
+        if abs(lift) > 1e-9:
+            d.qpos[2] += lift
+            mujoco.mj_forward(m, d)
         self.controller.reset()
         self._warnings_seen = self._bad_state_warnings()
         self._fallen = None      # unknown until the first step measures it

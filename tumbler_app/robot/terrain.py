@@ -13,7 +13,9 @@ import mujoco
 import numpy as np
 
 TERRAINS = ("plane", "slope", "uneven4", "uneven8", "rough4", "rough8", "hills", "soft", "mixed")
-HFIELD_SIZE_M = 12.0      # half extent of a square heightfield patch (m)
+# half extent of a square heightfield patch (m): the paper suite walks 20 s at 0.8 m/s (16 m)
+# from starts up to 2 m off centre, in any direction, and must stay on the patch all the way
+HFIELD_SIZE_M = 20.0
 HFIELD_SPACING_M = 0.1    # the heightfield's horizontal resolution
 HFIELD_NAME = "ground"
 HILLS_AMPLITUDE_M = 0.10

@@ -429,6 +429,7 @@ class TumblerEnv:
         self.physics.refresh_sensors(rows)
         if tilted and (~banked).any():
             self.starts.lower_onto_feet(own[~banked])
+        self.starts.lift_over_bumps(np.concatenate([quad, own[~banked]]) if not tilted else quad)
         self.grace_steps[rows] = 0
         self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .modes import MODES
-from .spawn import place_on_ground, quat_yaw_pitch_roll
+from .spawn import lift_over_bumps, place_on_ground, quat_yaw_pitch_roll
 
 
 class StartStates:
@@ -82,6 +82,17 @@ class StartStates:
         st[:, self.base_qpos[3:7]] = quat
         st[:, self.base_qvel] = self.rng.uniform(-0.5, 0.5, (k, 6)) * np.array([1, 1, 0.2, 0.5, 0.5, 0.5])
         return st
+
+    def lift_over_bumps(self, rows: np.ndarray) -> None:
+        """Set the stance starts of `rows` on the bumps under their feet (spawn.py), then recompute
+        their sensors; a no-op on planes and slopes."""
+        feet = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)
+        base = self.physics.state[rows][:, self.base_qpos[0:2]]
+        lift = lift_over_bumps(self.ground, base, feet)
+        moved = np.abs(lift) > 1e-9
+        if moved.any():
+            self.physics.state[rows[moved], self.base_qpos[2]] += lift[moved]
+            self.physics.refresh_sensors(rows[moved])
 
     def lower_onto_feet(self, rows: np.ndarray, clearance: float = 0.02) -> None:
         """Move the bases of `rows` down (or up) until their lowest foot is `clearance` above the
