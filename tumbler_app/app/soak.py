@@ -210,20 +210,17 @@ def soak(clients: int, minutes: float, rerun: str, checkpoints: Path, sample_s: 
                     renice_clients()      # again each sample: Chromium may have started new processes
                     sim = app.sim.sim_time
                     running_s = now - last_t - (app.held_ticks - held) * app.clock.period
-                    rtf = (sim - last_sim) / running_s if running_s > 0 else 1.0
-                    sample = {"t_s": round(now - start, 1), "rss_mb": round(rss_mb(), 1), "rtf": round(rtf, 3),
+                    rated = bool(samples) and running_s > 0      # the first sample starts the first interval
+                    sample = {"t_s": round(now - start, 1), "rss_mb": round(rss_mb(), 1),
+                              "rtf": round((sim - last_sim) / running_s, 3) if rated else None,
                               "fps": round(app.frame_rate.rate(), 1), "paused": app.held_ticks != held,
                               "terrain_changed": app.sim.model_version != version}
                     held, version = app.held_ticks, app.sim.model_version
-                    if samples or now > start:   # the first sample has no interval to rate
-                        samples.append(sample)
-                        progress(f"soak {sample} errors {sum(len(t.errors) for t in tabs)} "
-                                 f"exceptions {len(exceptions)}")
+                    samples.append(sample)
+                    progress(f"soak {sample} errors {sum(len(t.errors) for t in tabs)} exceptions {len(exceptions)}")
                     last_t, last_sim, next_sample = now, sim, now + sample_s
                     if now - start >= minutes * 60:
                         break
-                    if not samples:
-                        samples.append({**sample, "rtf": 1.0})
                 if not loop.is_alive():
                     exceptions.append("the simulation loop stopped")
                     break
@@ -257,7 +254,8 @@ def plot(result: dict, path: Path) -> Path:
     a.plot(t, [s["rss_mb"] for s in result["samples"]], marker="o")
     a.set(xlabel="minutes", ylabel="server RSS (MB)",
           title=f"{result['clients']} clients, slope {result['rss_slope_mb_per_min']:.2f} MB/min")
-    b.plot(t, [s["rtf"] for s in result["samples"]], marker="o", label="real-time factor")
+    rated = [s for s in result["samples"] if s["rtf"] is not None]
+    b.plot([s["t_s"] / 60 for s in rated], [s["rtf"] for s in rated], marker="o", label="real-time factor")
     b.plot(t, [s["fps"] / 50 for s in result["samples"]], marker=".", label="fps / 50")
     b.set(xlabel="minutes", ylim=(0, 1.1), title=f"rtf min {result['rtf_min'] or 0:.2f}, {result['errors']} errors, "
                                                f"{result['server_exceptions']} exceptions")
