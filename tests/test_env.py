@@ -426,3 +426,13 @@ def test_stance_starts_on_uneven_ground_touch_it_with_the_feet_only(terrain):
     assert q["limb_contacts"].sum() == 0 and not q["trunk_contact"].any()
     assert (q["feet_height"] > 0.0).all()                 # no foot centre below its ground
     assert (q["feet_height"].min(axis=1) < 0.15).all()    # and no robot dropped from high up
+
+
+def test_hind_stance_starts_on_uneven_ground_stand_on_their_hind_feet():
+    """The raised front feet do not count: only standing feet set how high a start sits."""
+    env = make(mode="hind", num_envs=64, terrain="uneven8", reset_shares=(0.0, 1.0, 0.0), pushes=False,
+               randomize=False, noise=False)
+    q = env._measure()
+    hind = q["feet_height"][:, 2:]
+    assert q["limb_contacts"].sum() == 0 and not q["trunk_contact"].any()
+    assert (hind > 0.0).all() and (hind.min(axis=1) < 0.15).all()   # on the plane: up to 0.08

@@ -4,8 +4,8 @@ The app serves on a free 127.0.0.1 port from a thread of this process; N headles
 make random, rate-limited, bounded use of every control (push buttons and strength, drive fields,
 modes, reset, terrain, pause and step).  Every `sample_s` it samples this process's RSS, the
 real-time factor over the interval (simulated seconds per wall second the run was not held
-paused by a tab), the frame rate and the error
-counts; at the end it writes JSON and a PNG plot.  The tabs draw at CLIENT_FPS, not 60 fps."""
+paused by a tab), the frame rate and the error counts; at the end it writes JSON and a PNG plot.
+The tabs draw at CLIENT_FPS, not 60 fps."""
 from __future__ import annotations
 
 import json
@@ -62,10 +62,10 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-def renice_clients(niceness: int = 19) -> int:
+def renice_clients(niceness: int = 19) -> None:
     """Lower every process this one started (Playwright's driver, Chromium and its GPU process,
     which raises its own priority) below the server's: the clients stand in for users' browsers,
-    which draw on their own machines.  Returns how many processes were set."""
+    which draw on their own machines."""
     parent: dict[int, int] = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -82,15 +82,12 @@ def renice_clients(niceness: int = 19) -> int:
                 ours.add(pid)
                 found = True
     ours.discard(os.getpid())
-    count = 0
     for pid in ours:
         try:
             if os.getpriority(os.PRIO_PROCESS, pid) != niceness:
                 os.setpriority(os.PRIO_PROCESS, pid, niceness)
-            count += 1
         except OSError:
-            continue
-    return count
+            continue        # gone already
 
 
 def slope_per_min(samples: list[dict]) -> float:

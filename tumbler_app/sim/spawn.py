@@ -43,19 +43,24 @@ def place_on_ground(ground, x: np.ndarray, y: np.ndarray, height, quat: np.ndarr
 
 
 FOOT_REACH_M = 0.04     # ground within this of a foot's centre can meet the foot or the end of its calf
+STANDING_FOOT_M = 0.1   # feet higher than this above the plane are raised ones (a bipedal stance)
 
 
 def lift_over_bumps(ground, base_xy: np.ndarray, feet: np.ndarray) -> np.ndarray:
-    """(k,) how far to move bases placed by place_on_ground up (negative: down) so that the foot
-    over the highest ground, measured against the plane the base was placed on (its tangent at
-    the base), starts as high above it as on that plane.  Zero on planes and slopes; on uneven
-    ground no calf starts inside a bump and no robot starts a bump's height in the air."""
+    """(k,) how far to move bases placed by place_on_ground up (negative: down) so that the
+    standing foot over the highest ground, measured against the plane the base was placed on (its
+    tangent at the base), starts as high above it as on that plane.  Zero on planes and slopes;
+    on uneven ground no calf starts inside a bump and no robot starts a bump's height in the air."""
     bx, by = base_xy[:, 0], base_xy[:, 1]
     n = ground.normal(bx, by)
     gx, gy = -n[:, 0] / n[:, 2], -n[:, 1] / n[:, 2]
+
+    def plane(x, y):
+        return ground(bx, by)[:, None] + gx[:, None] * (x - bx[:, None]) + gy[:, None] * (y - by[:, None])
+    standing = feet[:, :, 2] - plane(feet[:, :, 0], feet[:, :, 1]) < STANDING_FOOT_M
     excess = np.full(feet.shape[:2], -np.inf)
     for dx, dy in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
         x, y = feet[:, :, 0] + dx * FOOT_REACH_M, feet[:, :, 1] + dy * FOOT_REACH_M
-        plane = ground(bx, by)[:, None] + gx[:, None] * (x - bx[:, None]) + gy[:, None] * (y - by[:, None])
-        excess = np.maximum(excess, ground(x, y) - plane)
-    return excess.max(axis=1)
+        excess = np.maximum(excess, ground(x, y) - plane(x, y))
+    lift = np.where(standing, excess, -np.inf).max(axis=1)
+    return np.where(np.isfinite(lift), lift, 0.0)
