@@ -169,3 +169,26 @@ def test_a_checkpoint_removed_or_corrupted_while_serving_is_refused_and_the_live
         assert app.sim.controller.policy is live and app.panel.checkpoint_pickers["hind"].value == "hind.pt"
     assert app.last_report.step == 9 and "checkpoint" not in kinds(app.events)
     assert np.isfinite(app.last_report.action).all()
+
+
+def test_viser_event_race_costs_a_frame_not_an_error(make_app, tmp_path, caplog):
+    """viser can raise "deque mutated during iteration" out of a pose update when our thread and
+    its event loop touch its message event at once (seen once in a 35-minute soak): the loop logs
+    it, shows no error, and serves on."""
+    import threading
+    caplog.set_level(logging.WARNING)
+    app = make_app(hold_pose_checkpoints(tmp_path))
+    update, calls = app.scene.update, [0]
+
+    def racing_update(*args, **kw):
+        calls[0] += 1
+        if calls[0] == 5:
+            raise RuntimeError("deque mutated during iteration")
+        return update(*args, **kw)
+    app.scene.update = racing_update
+    loop = threading.Thread(target=app.run, kwargs={"max_seconds": 1.5})
+    loop.start()
+    loop.join(timeout=30)
+    assert calls[0] > 10 and app.last_report.step > 20
+    assert not any("failed" in t for t in titles(app))
+    assert any("raced" in r.getMessage() for r in caplog.records if r.levelno == logging.WARNING)

@@ -47,6 +47,23 @@ class PortInUse(RuntimeError):
     pass
 
 
+def _viser_event_race(server: viser.ViserServer, exc: RuntimeError) -> bool:
+    """viser 1.1's message buffer sets its asyncio.Event from the caller's thread as well as on
+    its event loop, and the two can race ("deque mutated during iteration", once in 35 min of a
+    3-tab soak).  The message is queued before it raises, and the next frame, 20 ms later, sends
+    every pose again; but a waiter the raising set() skipped would sleep until the event is
+    cleared, so it is cleared and set again on viser's loop (private attributes: a no-op if they
+    change).  Logged, not shown to the user."""
+    if str(exc) != "deque mutated during iteration":
+        return False
+    buffer = getattr(getattr(server, "_websock_server", None), "_broadcast_buffer", None)
+    event, loop = getattr(buffer, "message_event", None), getattr(buffer, "event_loop", None)
+    if event is not None and loop is not None:
+        loop.call_soon_threadsafe(lambda: (event.clear(), event.set()))
+    log.warning("viser's message event raced with its event loop; one frame was cut short")
+    return True
+
+
 class TumblerApp:
     def __init__(self, checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str,
                  host: str = "127.0.0.1", port: int = 8080, rerun: RerunLogger | None = None,
@@ -406,6 +423,9 @@ class TumblerApp:
         while not self._stop.is_set() and (deadline is None or time.monotonic() < deadline):
             try:
                 self.tick()
+            except RuntimeError as exc:
+                if not _viser_event_race(self.server, exc):
+                    self.notifier.error("simulation loop", exc)
             except Exception as exc:  # noqa: BLE001 - the loop reports and keeps serving
                 self.notifier.error("simulation loop", exc)
             self.clock.wait()
