@@ -71,23 +71,26 @@ ROBUST_GROUND = dict(terrain="mixed", randomization="wide", push_interval_range=
 FINETUNE_PPO = PPOStage(learning_rate=1e-4, mirror=0.1)
 
 
-def robust_recipe(mode: str, env: EnvStage, ppo: PPOStage, iterations: int = 3000) -> Recipe:
-    """`<mode>-robust`: the robust stage alone, from the kept resume state of the mode's
-    flat-ground policy (checkpoints/base/<mode>-flat.pt, a copy that shipping never overwrites)."""
+def robust_recipe(mode: str, env: EnvStage, ppo: PPOStage, iterations: int = 3000, then: tuple = ()) -> Recipe:
+    """`<mode>-robust`: the robust stage, from the kept resume state of the mode's flat-ground
+    policy (checkpoints/base/<mode>-flat.pt, a copy that shipping never overwrites), then the
+    mode's follow-up stages `then`, each from the one before."""
     return Recipe(f"{mode}-robust", mode, (
-        Stage("robust", iterations, init=f"checkpoints/base/{mode}-flat.pt", env=env, ppo=ppo),
+        Stage("robust", iterations, init=f"checkpoints/base/{mode}-flat.pt", env=env, ppo=ppo), *then,
     ), note=f"starts from the flat-ground {mode} policy's kept resume state")
 
 
 def recipes() -> dict:
     """Each mode module holds its from-scratch `default_config()` and its robust stage's env and
-    PPO (ROBUST_ENV, ROBUST_PPO); the `<mode>-robust` recipe is built from those."""
+    PPO (ROBUST_ENV, ROBUST_PPO), optionally its length and follow-up stages (ROBUST_ITERATIONS,
+    ROBUST_THEN); the `<mode>-robust` recipe is built from those."""
     from . import front, hind, quad
     found = {}
     for module in (hind, front, quad):
         full = module.default_config()
         found[full.name] = full
-        robust = robust_recipe(full.mode, module.ROBUST_ENV, module.ROBUST_PPO)
+        robust = robust_recipe(full.mode, module.ROBUST_ENV, module.ROBUST_PPO,
+                               getattr(module, "ROBUST_ITERATIONS", 3000), getattr(module, "ROBUST_THEN", ()))
         found[robust.name] = robust
     return found
 
