@@ -93,7 +93,7 @@ def running_app(untrained_checkpoints, port, tmp_path):
 
 
 @pytest.fixture(scope="session")
-def chromium():
+def chromium_browser():
     if not Path(CHROMIUM).exists():
         pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)")
     playwright = pytest.importorskip("playwright.sync_api")
@@ -101,6 +101,15 @@ def chromium():
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         yield browser
         browser.close()
+
+
+@pytest.fixture
+def chromium(chromium_browser):
+    """A fresh browser context per test, closed with its pages at the end: a tab left open keeps
+    drawing WebGL in software and takes CPU from every later test (the soak's rate among them)."""
+    context = chromium_browser.new_context()
+    yield context
+    context.close()
 
 
 def wait_until(predicate, timeout: float, what: str, interval: float = 0.05):
