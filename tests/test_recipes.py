@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from tumbler_app.cli import main
-from tumbler_app.learn.recipes import get_recipe, override, recipes
+from tumbler_app.learn.recipes import Recipe, Stage, get_recipe, override, recipes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,6 +23,9 @@ def test_every_recipe_resolves_and_its_stages_are_frozen(capsys):
             [s.name for s in recipe.stages]
         with pytest.raises(dataclasses.FrozenInstanceError):
             recipe.stages[0].iterations = 1
+    # a stage's name is its run folder: two stages of one name would share it
+    with pytest.raises(ValueError, match="stage names repeat"):
+        Recipe("x", "hind", (Stage("a", 1, init="fresh"), Stage("a", 1)))
 
 
 def test_set_overrides_one_stage_or_all_and_validates():

@@ -56,6 +56,11 @@ class Recipe:
     stages: tuple
     note: str = ""
 
+    def __post_init__(self):
+        names = [s.name for s in self.stages]
+        if len(set(names)) != len(names):      # a stage's name is its run folder
+            raise ValueError(f"recipe {self.name}: stage names repeat: {', '.join(names)}")
+
     def stage(self, name: str) -> Stage:
         for s in self.stages:
             if s.name == name:

@@ -1,7 +1,10 @@
 """Quadruped recipes: `quad` from scratch (walking, then coming down from every bipedal tilt,
 then taking over mid-stride from recorded hind and front policies), `quad-robust` from the kept
-resume state of the flat-ground quad policy, with fallen starts so it learns to get up."""
+resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
+with the handover starts again, on the mixed ground."""
 from __future__ import annotations
+
+from dataclasses import replace
 
 from . import ROBUST_GROUND, EnvStage, PPOStage, Recipe, Stage
 
@@ -10,6 +13,13 @@ COMEDOWN_ENV = dict(reset_shares=(0.5, 0.4, 0.1), biped_tilt=(0.8, 1.0))
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.4, 0.3, 0.3), biped_tilt=(0.3, 1.0),
                       fallen_tilt=(0.5, 1.0), righting=2.0)
 ROBUST_PPO = PPOStage(learning_rate=1e-4)
+# quad-robust's robust stage as it ran (its resume state: checkpoints/train/quad-robust)
+ROBUST_ITERATIONS = 629
+# The robust stage never met the front policy's states, and quad-robust could not take over from
+# it (docs/decisions.md, "Handover on the mixed ground"): its starts again, on the robust ground.
+ROBUST_HANDOVER = Stage("robust-handover", 300, env=replace(ROBUST_ENV, reset_shares=(0.3, 0.4, 0.3),
+                                                     handover_from=HANDOVER, bank_share=0.8), ppo=ROBUST_PPO)
+ROBUST_THEN = (ROBUST_HANDOVER,)
 
 
 def default_config() -> Recipe:
@@ -19,4 +29,5 @@ def default_config() -> Recipe:
         Stage("handover", 300, env=EnvStage(handover_from=HANDOVER, bank_share=0.8, **COMEDOWN_ENV),
               ppo=PPOStage(learning_rate=1e-4)),
         Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
+        ROBUST_HANDOVER,
     ))
