@@ -103,13 +103,29 @@ def chromium_browser():
         browser.close()
 
 
+class ClosingBrowser:
+    """The session's browser for one test: every page the test opens is closed when it ends, since
+    a tab left open keeps drawing WebGL in software and takes CPU from every later test."""
+
+    def __init__(self, browser):
+        self.browser, self.pages = browser, []
+
+    def new_page(self, **kwargs):
+        page = self.browser.new_page(**kwargs)
+        self.pages.append(page)
+        return page
+
+    def close(self) -> None:
+        for page in self.pages:
+            if not page.is_closed():
+                page.close()
+
+
 @pytest.fixture
 def chromium(chromium_browser):
-    """A fresh browser context per test, closed with its pages at the end: a tab left open keeps
-    drawing WebGL in software and takes CPU from every later test (the soak's rate among them)."""
-    context = chromium_browser.new_context()
-    yield context
-    context.close()
+    browser = ClosingBrowser(chromium_browser)
+    yield browser
+    browser.close()
 
 
 def wait_until(predicate, timeout: float, what: str, interval: float = 0.05):

@@ -27,13 +27,11 @@ def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints):
     assert out.with_suffix(".png").stat().st_size > 5_000
     assert len(result["samples"]) >= 4 and result["actions"] >= 1
     assert result["server_exceptions"] == 0, result["exception_messages"]
-    # the issue's CI bars are rtf_min >= 0.9 and an RSS slope < 5 MB/min: alone on the 2-core
-    # machine this run measured 0.991 and 0.24, inside the full suite 0.62 and 0.10
-    # (docs/decisions.md, "Soak with three tabs"), so the figures are printed and the test holds
-    # the server to serving without exceptions, a stall or growth
+    # the issue's CI bars: rtf_min >= 0.9 and an RSS slope < 5 MB/min (docs/decisions.md, "Soak
+    # with three tabs"; browser tests close their tabs, which no longer draw through this run)
     print(f"soak: rtf_min {result['rtf_min']}, rss slope {result['rss_slope_mb_per_min']} MB/min, "
           f"{result['errors']} client errors {result['error_messages'][:3]}")
-    assert result["rtf_min"] is not None and result["rtf_min"] >= 0.4, result["samples"]
+    assert result["rtf_min"] is not None and result["rtf_min"] >= 0.9, result["samples"]
     assert result["rss_slope_mb_per_min"] < 5.0, result["samples"]
 
 
