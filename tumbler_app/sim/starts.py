@@ -84,22 +84,26 @@ class StartStates:
         return st
 
     def lift_over_bumps(self, rows: np.ndarray) -> None:
-        """Set the stance starts of `rows` on the bumps under their feet (spawn.py), then recompute
-        their sensors; a no-op on planes and slopes."""
-        feet = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)
-        base = self.physics.state[rows][:, self.base_qpos[0:2]]
-        lift = lift_over_bumps(self.ground, base, feet)
+        """Set the stance starts of `rows` on the bumps under their feet (spawn.py); a no-op on
+        planes and slopes."""
+        lift = lift_over_bumps(self.ground, self.physics.state[rows][:, self.base_qpos[0:2]], self._feet(rows))
         moved = np.abs(lift) > 1e-9
         if moved.any():
-            self.physics.state[rows[moved], self.base_qpos[2]] += lift[moved]
-            self.physics.refresh_sensors(rows[moved])
+            self._raise(rows[moved], lift[moved])
 
     def lower_onto_feet(self, rows: np.ndarray, clearance: float = 0.02) -> None:
         """Move the bases of `rows` down (or up) until their lowest foot is `clearance` above the
-        ground, then recompute their sensors."""
-        feet = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)
+        ground."""
+        feet = self._feet(rows)
         lowest = (feet[:, :, 2] - self.ground(feet[:, :, 0], feet[:, :, 1])).min(axis=1)
-        self.physics.state[rows, self.base_qpos[2]] -= lowest - clearance
+        self._raise(rows, clearance - lowest)
+
+    def _feet(self, rows: np.ndarray) -> np.ndarray:
+        return self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)
+
+    def _raise(self, rows: np.ndarray, dz: np.ndarray) -> None:
+        """Move the bases of `rows` up by dz, then recompute their sensors (the feet moved)."""
+        self.physics.state[rows, self.base_qpos[2]] += dz
         self.physics.refresh_sensors(rows)
 
     def fallen(self, rows: np.ndarray) -> np.ndarray:
