@@ -1,4 +1,4 @@
-"""Smoke tests of the shipped policies (checkpoints/hind.pt, checkpoints/quad.pt): on small runs of
+"""Smoke tests of the shipped policies (checkpoints/hind.pt, quad.pt, front.pt): on small runs of
 the survival, push and estimator suites each must clearly beat a policy that holds the default
 pose (conftest.hold_pose_policy).  They judge the files, not the code, so a retrained checkpoint
 that regresses fails here.  `pytest -m artifacts` runs only these (and the other tests that judge
@@ -18,7 +18,8 @@ from tumbler_app.eval.paper import estimator_suite, push_suite
 from tumbler_app.eval.survival import survival
 
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
-MODES = ("hind", "quad")
+MODES = ("hind", "quad", "front")
+PUSH_MODES = ("hind", "quad")     # the push suite has cells for these two
 
 pytestmark = pytest.mark.artifacts
 
@@ -40,8 +41,8 @@ def norm(values) -> float:
 @pytest.mark.parametrize("mode", MODES)
 def test_survival_shipped_policy_beats_holding_the_pose(mode):
     """16 agents, 6 s of commands and kicks, then the forward-velocity hold.  On two legs holding
-    the pose never stands (upright 0); the shipped hind policy stands up within 3 s and stays up
-    (measured 0.94).  On four legs holding the pose does stand, so there the difference is walking:
+    the pose never stands (upright 0); the shipped hind and front policies stand up within 1.5 s
+    and stay up (measured 0.94 hind).  On four legs holding the pose does stand, so there the difference is walking:
     the mean forward error is ~0.5 m/s standing still (the command), 0.05-0.07 m/s shipped."""
     policy = shipped(mode)
     mine = survival(policy, mode, agents=16, seconds=6)
@@ -50,7 +51,7 @@ def test_survival_shipped_policy_beats_holding_the_pose(mode):
     assert mine["vx_error"] <= 0.15 and mine["vx_rmse"] <= 0.15, mine
     assert held["vx_error"] >= 0.4, held
     assert mine["vx_error"] <= held["vx_error"] / 3
-    if mode == "hind":
+    if mode != "quad":
         assert held["upright_rate"] == 0.0 and held["stand_up_time_s"] is None, held
         assert mine["stand_up_time_s"] is not None and mine["stand_up_time_s"] <= 1.5, mine
     else:
@@ -63,7 +64,7 @@ PUSH = {  # directions, magnitudes (m/s), agents per cell: 80 agents in one batc
 }
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", PUSH_MODES)
 def test_push_shipped_policy_beats_holding_the_pose(mode):
     """The largest kick after which >= 90% of a cell still stands, per direction.  Holding the pose
     never rears up, so on two legs it scores 0 everywhere; the shipped hind policy takes >= 0.5 m/s
