@@ -42,7 +42,7 @@ def norm(values) -> float:
 def test_survival_shipped_policy_beats_holding_the_pose(mode):
     """16 agents, 6 s of commands and kicks, then the forward-velocity hold.  On two legs holding
     the pose never stands (upright 0); the shipped hind and front policies stand up within 1.5 s
-    and stay up (measured 0.94 hind).  On four legs holding the pose does stand, so there the difference is walking:
+    and stay up.  On four legs holding the pose does stand, so there the difference is walking:
     the mean forward error is ~0.5 m/s standing still (the command), 0.05-0.07 m/s shipped."""
     policy = shipped(mode)
     mine = survival(policy, mode, agents=16, seconds=6)
