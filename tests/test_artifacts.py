@@ -19,7 +19,6 @@ from tumbler_app.eval.survival import survival
 
 CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 MODES = ("hind", "quad", "front")
-PUSH_MODES = ("hind", "quad")     # the push suite has cells for these two
 
 pytestmark = pytest.mark.artifacts
 
@@ -64,7 +63,7 @@ PUSH = {  # directions, magnitudes (m/s), agents per cell: 80 agents in one batc
 }
 
 
-@pytest.mark.parametrize("mode", PUSH_MODES)
+@pytest.mark.parametrize("mode", tuple(PUSH))    # the modes the push suite has cells for
 def test_push_shipped_policy_beats_holding_the_pose(mode):
     """The largest kick after which >= 90% of a cell still stands, per direction.  Holding the pose
     never rears up, so on two legs it scores 0 everywhere; the shipped hind policy takes >= 0.5 m/s

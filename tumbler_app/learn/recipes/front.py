@@ -8,7 +8,7 @@ from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 STANDUP_ENV = dict(reset_shares=(0.7, 0.3, 0.0), episode_s=6.0)
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.5, 0.5, 0.0))
 ROBUST_PPO = FINETUNE_PPO
-# front-robust's robust stage as it ran for the shipped front.pt (resume state: checkpoints/train/front-robust)
+# the shipped front.pt is this stage at its end (checkpoints/train/front-robust has run on since)
 ROBUST_ITERATIONS = 1225
 
 
