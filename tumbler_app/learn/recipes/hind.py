@@ -13,6 +13,15 @@ from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 GETUP_ENV = dict(reset_shares=(0.3, 0.4, 0.3), fallen_tilt=(0.5, 1.0), righting=4.0)
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, **GETUP_ENV)
 ROBUST_PPO = FINETUNE_PPO
+# the robust stage plateaued here (checkpoints/train/hind-robust); most of its falls on uneven
+# ground came in the rear-up from four legs, which only its 0.3 share of quad starts practised
+ROBUST_ITERATIONS = 1219
+# so the rear-up stage starts most episodes on four legs, with episodes half as long (twice the
+# rear-ups per sample) and the curriculum starting up to 4 cm bumps, keeping some fallen starts so
+# getting up is not forgotten
+REARUP_ENV = EnvStage(**{**ROBUST_GROUND, "curriculum_init_level": 4}, reset_shares=(0.6, 0.25, 0.15),
+                      fallen_tilt=(0.5, 1.0), righting=4.0, episode_s=10.0)
+ROBUST_THEN = (Stage("rearup", 3000, env=REARUP_ENV, ppo=ROBUST_PPO),)
 
 
 def default_config() -> Recipe:
