@@ -72,17 +72,18 @@ def test_a_recipe_runs_its_stages_in_order_and_resumes_with_its_curriculum(tmp_p
             "--set", "iterations=2", "--set", "robust.env.curriculum_init_level=9"]
     done = _train(*base)
     assert done.returncode == 0, done.stdout + done.stderr
-    for stage in ("flat", "getup", "robust"):
+    for stage in ("flat", "getup", "robust", "rearup"):
         run = json.loads((tmp_path / stage / "run.json").read_text())
         assert run["recipe"]["name"] == "hind" and run["recipe"]["stage"] == stage
-        assert run["commit"] and run["env_cfg"]["terrain"] == ("mixed" if stage == "robust" else "plane")
+        assert run["commit"] and run["env_cfg"]["terrain"] == ("plane" if stage in ("flat", "getup") else "mixed")
         card = json.loads((tmp_path / stage / "policy.json").read_text())
         assert card["recipe"]["stage"] == stage and card["commit"] == run["commit"]
     assert json.loads((tmp_path / "getup" / "run.json").read_text())["init"].endswith("flat/model_2.pt")
     assert json.loads((tmp_path / "robust" / "run.json").read_text())["env_cfg"]["randomization"] == "wide"
+    assert json.loads((tmp_path / "rearup" / "run.json").read_text())["init"].endswith("robust/model_2.pt")
     # run again: finished stages are skipped
     again = _train(*base)
-    assert again.returncode == 0 and again.stdout.count("is done") == 3
+    assert again.returncode == 0 and again.stdout.count("is done") == 4
     # raise the robust stage's target: it resumes, with the curriculum levels it saved
     saved = torch.load(tmp_path / "robust" / "model_2.pt", weights_only=True)["curriculum"]["level"]
     more = _train(*base[:-4], "--set", "robust.iterations=3", "--stage", "robust", "--save-minutes", "0")

@@ -1,6 +1,6 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
-stage on the mixed ground with wide randomisation.  `hind-robust`: the robust stage alone, from
-the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights
+stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
+`hind-robust`: the robust and rear-up stages, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights
 of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
 change what this recipe starts from)."""
 from __future__ import annotations
@@ -21,7 +21,9 @@ ROBUST_ITERATIONS = 1219
 # getting up is not forgotten
 REARUP_ENV = EnvStage(**{**ROBUST_GROUND, "curriculum_init_level": 4}, reset_shares=(0.6, 0.25, 0.15),
                       fallen_tilt=(0.5, 1.0), righting=4.0, episode_s=10.0)
-ROBUST_THEN = (Stage("rearup", 3000, env=REARUP_ENV, ppo=ROBUST_PPO),)
+# the shipped hind-robust.pt is this stage at 599 (checkpoints/train/hind-robust-rearup has run on since)
+REARUP_ITERATIONS = 599
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),)
 
 
 def default_config() -> Recipe:
@@ -29,4 +31,5 @@ def default_config() -> Recipe:
         Stage("flat", 1500, init="fresh"),
         Stage("getup", 1500, env=EnvStage(**GETUP_ENV), ppo=FINETUNE_PPO),
         Stage("robust", 3000, env=ROBUST_ENV, ppo=ROBUST_PPO),
+        Stage("rearup", 600, env=REARUP_ENV, ppo=ROBUST_PPO),
     ))
