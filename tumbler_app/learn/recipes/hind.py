@@ -1,9 +1,11 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights
-of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
-change what this recipe starts from)."""
+`hind-robust`: the robust and rear-up stages, from the kept resume state of the flat-ground hind
+policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
+recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
+
+from dataclasses import replace
 
 from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 
@@ -19,8 +21,7 @@ ROBUST_ITERATIONS = 1219
 # so the rear-up stage starts most episodes on four legs, with episodes half as long (twice the
 # rear-ups per sample) and the curriculum starting up to 4 cm bumps, keeping some fallen starts so
 # getting up is not forgotten
-REARUP_ENV = EnvStage(**{**ROBUST_GROUND, "curriculum_init_level": 4}, reset_shares=(0.6, 0.25, 0.15),
-                      fallen_tilt=(0.5, 1.0), righting=4.0, episode_s=10.0)
+REARUP_ENV = replace(ROBUST_ENV, reset_shares=(0.6, 0.25, 0.15), episode_s=10.0, curriculum_init_level=4)
 # the shipped hind-robust.pt is this stage at 599 (checkpoints/train/hind-robust-rearup has run on since)
 REARUP_ITERATIONS = 599
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),)
