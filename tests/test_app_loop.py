@@ -195,6 +195,8 @@ def test_view_checkboxes_switch_the_overlays_drawn_from_the_step(hold_app):
     app = hold_app
     for _ in range(60):
         app.tick()
+    app.clock.restart()             # on a loaded machine all 60 can run late and none be drawn
+    app.tick()
     scene = app.scene
     assert not scene._foot_arrows.visible and not scene._support.visible and scene._cop.visible
     app.panel.foot_forces.value = True
