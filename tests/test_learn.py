@@ -387,6 +387,23 @@ def test_entropy_bonus_per_mode_and_action_std_override(tmp_path):
     torch.testing.assert_close(runner.alg.get_policy().distribution.std_param.detach(), torch.full((12,), 0.4))
 
 
+def test_std_schedule_caps_the_action_std_on_a_falling_line():
+    """The ceiling falls linearly from start to final over the stage and holds there; an update
+    never leaves the std above it, where the same updates without a schedule barely move it."""
+    env = StandInEnv(64)
+    free, capped = make_alg(env), make_alg(env)
+    capped.std_schedule = (0.8, 0.4, 4)
+    ceilings = []
+    for _ in range(6):
+        ceilings.append(capped.std_ceiling())
+        for alg in (free, capped):
+            fill_rollout(alg, env)
+            alg.update()
+        assert float(capped.get_policy().distribution.std_param.detach().max()) <= ceilings[-1] + 1e-7
+    assert ceilings == pytest.approx([0.8, 0.7, 0.6, 0.5, 0.4, 0.4])
+    assert float(free.get_policy().distribution.std_param.detach().min()) > 0.9   # init_std 1.0
+
+
 def test_short_training_on_the_real_env(tmp_path, capsys):
     pytest.importorskip("tumbler_app.sim.env")
     run_dir = tmp_path / "hind"
@@ -440,6 +457,25 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert main([*common, "--set", "iterations=2"]) == 0
     assert "resumed from model_1.pt" in capsys.readouterr().out
     assert json.loads((run_dir / "run.json").read_text())["episode_s"] == 6.0
+
+
+def test_a_resumed_stage_continues_its_std_schedule(tmp_path, capsys):
+    """The ceiling is a function of the stage's iteration, so a resumed stage picks it up where
+    the checkpoint left it rather than starting the line again."""
+    pytest.importorskip("tumbler_app.sim.env")
+    from tumbler_app.cli import main
+    common = ["train", "--recipe", "quad", "--stage", "comedown", "--run-dir", str(tmp_path), "--threads", "1",
+              "--set", "num_envs=16", "--set", "comedown.init=fresh", "--set", "ppo.action_std=0.6",
+              "--set", "ppo.action_std_final=0.3"]
+    assert main([*common, "--set", "iterations=1"]) == 0
+    assert "action std at most 0.6 -> 0.3 over 1 iterations" in capsys.readouterr().out
+    assert main([*common, "--set", "iterations=3"]) == 0
+    assert "resumed from model_1.pt" in capsys.readouterr().out
+    history = [json.loads(line) for line in (tmp_path / "comedown" / "history.jsonl").read_text().splitlines()]
+    # logged after each update: the ceilings at iterations 0, 1, 2 of a 3-iteration line
+    stds = [r["action_std"] for r in history]
+    assert 0.55 < stds[0] <= 0.6 + 1e-6
+    assert stds[1] <= 0.5 + 1e-6 and stds[2] <= 0.4 + 1e-6   # 0.6 again, had the line restarted
 
 
 def test_ablations_command_trains_and_ships_each_variant(tmp_path):

@@ -48,6 +48,8 @@ def test_set_overrides_one_stage_or_all_and_validates():
     (["--recipe", "hind", "--set", "robust.ppo.mirror=-1"], "mirror must lie in [0, 100]"),
     (["--recipe", "quad", "--set", "walk.env.episode_s=0.5"], "episode_s must lie in [2, 60]"),
     (["--recipe", "front", "--set", "ppo.action_std=0"], "action_std must lie in (0, 3]"),
+    (["--recipe", "front", "--set", "ppo.action_std_final=0.2"], "action_std_final needs an action_std"),
+    (["--recipe", "hind-robust", "--set", "anneal.ppo.action_std_final=0.9"], "must lie in (0, action_std]"),
     (["--recipe", "dance"], "unknown recipe 'dance'"),
     (["--stage", "flat"], "need --recipe"),
     (["--recipe", "hind", "--set", "env.randomization=huge"], "unknown randomization"),

@@ -69,6 +69,16 @@ class TumblerPPO(PPO):
                     keep_output_layer_fp32(net)
         self.last_update_s = 0.0
         self._epoch = 0         # of the update in progress (the mirror loss's slice)
+        # (start, final, iterations): a falling ceiling on the action std over a stage; rollouts
+        # with less noise end fewer episodes than the terrain does (docs/decisions.md, "std anneal")
+        self.std_schedule: tuple | None = None
+        self.iteration = 0      # updates done in this run (the runner sets it on resume)
+
+    def std_ceiling(self) -> float | None:
+        if self.std_schedule is None:
+            return None
+        start, final, iterations = self.std_schedule
+        return start + (final - start) * min(1.0, self.iteration / iterations)
 
     def _autocast(self):
         if not self.use_mixed_precision:
@@ -86,6 +96,7 @@ class TumblerPPO(PPO):
 
     def update(self) -> dict[str, float]:
         start = time.perf_counter()
+        ceiling = self.std_ceiling()
         sums: dict[str, torch.Tensor] = {}
         num_updates = 0
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
@@ -99,6 +110,9 @@ class TumblerPPO(PPO):
             nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
             nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
             self.optimizer.step()
+            if ceiling is not None:
+                with torch.no_grad():
+                    self.get_policy().distribution.std_param.clamp_(max=ceiling)
 
             for key, value in losses.items():
                 sums[key] = sums.get(key, 0.0) + value.detach()
@@ -109,6 +123,7 @@ class TumblerPPO(PPO):
         self.critic.update_normalization(observations)
         self.storage.clear()
         self.last_update_s = time.perf_counter() - start
+        self.iteration += 1
         # One host sync at the end instead of one per minibatch.
         return {key: float(value) / num_updates for key, value in sums.items()}
 

@@ -49,6 +49,9 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
             raise UsageError(f"stage {stage.name}: {name} must lie in [{lo:g}, {hi:g}], got {value}")
     if ppo.action_std is not None and not 0.0 < ppo.action_std <= 3.0:
         raise UsageError(f"stage {stage.name}: action_std must lie in (0, 3], got {ppo.action_std}")
+    if ppo.action_std_final is not None and (ppo.action_std is None or not 0.0 < ppo.action_std_final <= ppo.action_std):
+        raise UsageError(f"stage {stage.name}: action_std_final needs an action_std to fall from and must lie "
+                         f"in (0, action_std], got {ppo.action_std_final} (action_std {ppo.action_std})")
     for name in ("biped_tilt", "handover_from"):
         if getattr(env_stage, name) is not None and recipe.mode != "quad":
             raise UsageError(f"stage {stage.name}: {name} applies to quad recipes only (their bipedal starts)")
@@ -98,6 +101,8 @@ def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
         "keep": args.keep, "resume": resume, "device": _device(getattr(args, "device", "cpu")),
         "init": init, "checkpoint": newest_checkpoint(stage_dir) if resume else None,
         "action_std": stage.ppo.action_std if not resume else None,
+        "std_schedule": ((stage.ppo.action_std, stage.ppo.action_std_final, stage.iterations)
+                         if stage.ppo.action_std_final is not None else None),
         "mode": recipe.mode, "num_envs": stage.num_envs, "iterations": stage.iterations, "seed": stage.seed,
         "ablation": "none", "beta": stage.ppo.beta, "terrain": stage.env.terrain, "precision": stage.ppo.precision,
         "entropy_coef": stage.ppo.entropy_coef if stage.ppo.entropy_coef is not None else ENTROPY_COEF[recipe.mode],

@@ -331,6 +331,11 @@ def _train(settings: dict) -> int:
         loaded = f", {runner.init_from(settings['init'])} from {settings['init']}"
     if settings["action_std"] is not None:
         loaded += f", action std set to {runner.set_action_std(settings['action_std'])}"
+    runner.alg.iteration = runner.current_learning_iteration
+    if settings.get("std_schedule"):
+        runner.alg.std_schedule = tuple(settings["std_schedule"])
+        start, final, iterations = runner.alg.std_schedule
+        loaded += f", action std at most {start:g} -> {final:g} over {iterations} iterations"
     if world.is_main:
         print(_header(settings, runner, loaded), flush=True)
     if world.is_distributed and world.is_main:

@@ -34,7 +34,8 @@ class PPOStage:
     entropy_coef: float | None = None      # None: the mode's (learn/config.py ENTROPY_COEF)
     mirror: float = 0.0
     beta: float = 0.5
-    action_std: float | None = None
+    action_std: float | None = None        # set at the stage's start (None: the init policy's)
+    action_std_final: float | None = None  # a ceiling falling linearly from action_std to this
     precision: str = "auto"          # learn/config.py resolve_precision: bf16 only where native
 
 
