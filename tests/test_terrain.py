@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from tumbler_app.robot import GroundHeight, build_model, parse_terrain
+from tumbler_app.robot import GroundHeight, build_model, names, parse_terrain
 from tumbler_app.robot.terrain import MIXED, ground_grid, hills, paper_uneven
 from tumbler_app.sim.curriculum import TerrainCurriculum
 from tumbler_app.sim.env import EnvConfig, TumblerEnv
@@ -89,6 +89,40 @@ def test_env_on_mixed_ground_promotes_survivors_and_softens_soft_tiles():
     hard = np.flatnonzero(~env.curriculum.soft)[0]
     assert (env.physics.models[hard].geom_solref[floor, 0] == pytest.approx(0.02))
     assert env.get_observations()["critic"][:, -2].max() > 0     # the critic sees the level
+
+
+def _stand_sink(solref, solimp) -> float:
+    """How deep (m) a Go1 held in its default pose sinks into a plane with this contact, 1 s after
+    landing: the foot spheres' centres against their radius."""
+    m = build_model("plane")
+    floor = [g for g in range(m.ngeom) if m.geom(g).name == "floor"]
+    m.geom_solref[floor], m.geom_solimp[floor] = solref, solimp
+    d = mujoco.MjData(m)
+    joints = [m.joint(j).qposadr[0] for j in names.JOINTS]
+    d.qpos[2] = 0.33
+    d.qpos[joints] = names.DEFAULT_POSE
+    d.ctrl[:] = names.DEFAULT_POSE
+    for _ in range(int(1.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    feet = [m.geom(f).id for f in names.FEET]
+    return float(np.mean(m.geom_size[feet, 0] - d.geom_xpos[feet, 2]))
+
+
+def test_soft_tiles_run_from_rigid_ground_to_sinking_ground():
+    """A soft tile's lowest level is MuJoCo's default contact (a flat tile), so the curriculum has
+    an easy end; the highest sinks the standing robot's feet by over a centimetre."""
+    cur = TerrainCurriculum(14, np.random.default_rng(0), max_init_level=0)
+    soft = np.flatnonzero(cur.soft)[:1]
+    solref, solimp = cur.contact(soft)
+    np.testing.assert_allclose(solref[0], (0.02, 1.0))
+    np.testing.assert_allclose(solimp[0], (0.9, 0.95, 0.001, 0.5, 2))
+    rigid = _stand_sink(solref[0], solimp[0])
+    cur.level[soft] = MIXED.levels - 1
+    top = _stand_sink(*(c[0] for c in cur.contact(soft)))
+    assert rigid < 0.003 and 0.012 < top < 0.03
+    hard = np.flatnonzero(~cur.soft)[:1]
+    cur.level[hard] = MIXED.levels - 1
+    np.testing.assert_allclose(cur.contact(hard)[0][0], (0.02, 1.0))   # only soft tiles soften
 
 
 def test_wide_randomisation_writes_joint_parameters_into_each_model():

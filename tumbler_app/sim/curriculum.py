@@ -5,7 +5,9 @@ the top level is sent to a random level so the hardest tiles never empty out (Ru
 "Learning to Walk in Minutes Using Massively Parallel Deep RL", sec. 3.1).
 
 Soft tiles are flat: their softness is the contact of that env's own model (one MjModel per env),
-set here from the level, since a heightfield has one contact setting for all its cells."""
+set here from the level, since a heightfield has one contact setting for all its cells.  It runs
+from MuJoCo's default contact at the lowest level to the app's soft ground and a little past it at
+the top, so the curriculum has an easy end to start from."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,7 +15,10 @@ import numpy as np
 from ..robot import names
 from ..robot.terrain import MIXED, SOFT_SOLIMP, MixedLayout
 
-SOFT_TIMECONST = (0.02, 0.05)     # contact time constant at the lowest and highest soft level (s)
+# contact at the lowest and highest soft level: MuJoCo's default, and a 50 ms under-damped contact
+# with the soft ground's impedance (robot/terrain.py SOFT_SOLIMP)
+SOFT_SOLREF = ((0.02, 1.0), (0.05, 0.7))
+SOFT_LEVEL_SOLIMP = ((0.9, 0.95, 0.001, 0.5, 2), SOFT_SOLIMP)
 START_SPREAD_M = 0.5              # starts land within +-0.5 m of the tile centre (the slope tiles' platform)
 
 
@@ -38,23 +43,26 @@ class TerrainCurriculum:
         centre = self.layout.tile_centre(self.level[rows], self.kind[rows]).reshape(-1, 2)
         return centre + self.rng.uniform(-START_SPREAD_M, START_SPREAD_M, (len(rows), 2))
 
+    def contact(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ground (solref (k, 2), solimp (k, 5)) of rows: MuJoCo's default off soft tiles."""
+        f = np.where(self.soft[rows], self.layout.fraction(self.level[rows]), 0.0)[:, None]
+        (ref0, ref1), (imp0, imp1) = np.asarray(SOFT_SOLREF), np.asarray(SOFT_LEVEL_SOLIMP)
+        return ref0 + f * (ref1 - ref0), imp0 + f * (imp1 - imp0)
+
     def timeconst(self, rows: np.ndarray) -> np.ndarray:
-        """Ground contact time constant of rows: MuJoCo's default off soft tiles."""
-        f = self.layout.fraction(self.level[rows])
-        soft = SOFT_TIMECONST[0] + f * (SOFT_TIMECONST[1] - SOFT_TIMECONST[0])
-        return np.where(self.soft[rows], soft, SOFT_TIMECONST[0])
+        return self.contact(rows)[0][:, 0]
 
     def apply(self, models: list, rows: np.ndarray) -> None:
         """Write the soft tiles' contact into the models of rows (called at their reset)."""
         floor = None
-        for i, tc in zip(rows, self.timeconst(rows)):
+        for i, solref, solimp in zip(rows, *self.contact(rows)):
             if not self.soft[i]:
                 continue
             m = models[i]
             if floor is None:
                 floor = [g for g in range(m.ngeom) if m.geom(g).name.startswith(names.GROUND)]
-            m.geom_solref[floor] = (tc, 0.7)
-            m.geom_solimp[floor] = SOFT_SOLIMP
+            m.geom_solref[floor] = solref
+            m.geom_solimp[floor] = solimp
 
     def privileged(self) -> np.ndarray:
         """(N, 2) for the critic: level fraction, contact time constant in units of 20 ms."""
