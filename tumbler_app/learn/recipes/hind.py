@@ -24,12 +24,7 @@ ROBUST_ITERATIONS = 1219
 REARUP_ENV = replace(ROBUST_ENV, reset_shares=(0.6, 0.25, 0.15), episode_s=10.0, curriculum_init_level=4)
 # the shipped hind-robust.pt is this stage at 599 (checkpoints/train/hind-robust-rearup has run on since)
 REARUP_ITERATIONS = 599
-# the rear-up stage's own rollouts fall far more often than its deterministic policy (the noise,
-# not the ground, ends them), so its curriculum stalls: the anneal stage lowers the std's ceiling
-ANNEAL_PPO = replace(ROBUST_PPO, action_std=0.47, action_std_final=0.25)
-ANNEAL_ITERATIONS = 800
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),
-               Stage("anneal", ANNEAL_ITERATIONS, env=REARUP_ENV, ppo=ANNEAL_PPO))
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),)
 
 
 def default_config() -> Recipe:
