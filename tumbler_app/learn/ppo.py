@@ -69,8 +69,8 @@ class TumblerPPO(PPO):
                     keep_output_layer_fp32(net)
         self.last_update_s = 0.0
         self._epoch = 0         # of the update in progress (the mirror loss's slice)
-        # (start, final, iterations): a falling ceiling on the action std over a stage; rollouts
-        # with less noise end fewer episodes than the terrain does (docs/decisions.md, "std anneal")
+        # (start, final, iterations): a ceiling on the action std, falling linearly over a stage
+        # (docs/decisions.md, "A falling ceiling on the action std")
         self.std_schedule: tuple | None = None
         self.iteration = 0      # updates done in this run (the runner sets it on resume)
 
