@@ -67,7 +67,14 @@ def test_curriculum_moves_levels_and_keeps_its_state():
     assert (cur.level < MIXED.levels).all() and len(np.unique(cur.level)) > 1   # past the top: a random level
     # starts land on the env's own tile
     xy = cur.start_xy(rows)
-    np.testing.assert_allclose(xy, MIXED.tile_centre(cur.level, cur.kind), atol=0.5 + 1e-9)
+    sloped = np.isin(cur.kind, [MIXED.types.index("slope_up"), MIXED.types.index("slope_down")])
+    offset = np.abs(xy - MIXED.tile_centre(cur.level, cur.kind)).max(axis=1)
+    assert (offset[~sloped] <= 0.5).all() and (offset[sloped] <= 1.5).all()
+    # most slope starts are off the flat platform (+-0.5 m), on the incline itself
+    many = TerrainCurriculum(700, np.random.default_rng(1), max_init_level=9)
+    rows = np.flatnonzero(np.isin(many.kind, [MIXED.types.index("slope_up"), MIXED.types.index("slope_down")]))
+    off = np.abs(many.start_xy(rows) - MIXED.tile_centre(many.level[rows], many.kind[rows])).max(axis=1)
+    assert (off > MIXED.platform_m / 2).mean() > 0.8
     other = TerrainCurriculum(14, np.random.default_rng(5), max_init_level=3)
     other.load(cur.state())
     np.testing.assert_array_equal(other.level, cur.level)

@@ -20,6 +20,9 @@ from ..robot.terrain import MIXED, SOFT_SOLIMP, MixedLayout
 SOFT_SOLREF = ((0.02, 1.0), (0.05, 0.7))
 SOFT_LEVEL_SOLIMP = ((0.9, 0.95, 0.001, 0.5, 2), SOFT_SOLIMP)
 START_SPREAD_M = 0.5              # starts land within +-0.5 m of the tile centre (the slope tiles' platform)
+# on slope tiles most starts land on the slope itself: the paper suite's slope20 rears up on the
+# incline, where hind-robust.pt had never started (docs/decisions.md, "Slope starts")
+SLOPE_START_SPREAD_M = 1.5
 
 
 class TerrainCurriculum:
@@ -41,7 +44,9 @@ class TerrainCurriculum:
 
     def start_xy(self, rows: np.ndarray) -> np.ndarray:
         centre = self.layout.tile_centre(self.level[rows], self.kind[rows]).reshape(-1, 2)
-        return centre + self.rng.uniform(-START_SPREAD_M, START_SPREAD_M, (len(rows), 2))
+        sloped = np.isin(self.kind[rows], [self.layout.types.index(t) for t in ("slope_up", "slope_down")])
+        spread = np.where(sloped, SLOPE_START_SPREAD_M, START_SPREAD_M)[:, None]
+        return centre + self.rng.uniform(-1.0, 1.0, (len(rows), 2)) * spread
 
     def contact(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ground (solref (k, 2), solimp (k, 5)) of rows: MuJoCo's default off soft tiles."""
