@@ -24,11 +24,7 @@ ROBUST_ITERATIONS = 1219
 REARUP_ENV = replace(ROBUST_ENV, reset_shares=(0.6, 0.25, 0.15), episode_s=10.0, curriculum_init_level=4)
 # the shipped hind-robust.pt is this stage at 599 (checkpoints/train/hind-robust-rearup has run on since)
 REARUP_ITERATIONS = 599
-# the incline stage: the rear-up stage on again once slope tiles started on the incline
-# (sim/curriculum.py SLOPE_START_SPREAD_M), where the paper's slope20 rears up
-INCLINE_ITERATIONS = 600
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),
-               Stage("incline", INCLINE_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO))
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),)
 
 
 def default_config() -> Recipe:
