@@ -17,7 +17,7 @@ from ..robot.terrain import MIXED, SOFT_SOLIMP, MixedLayout
 
 # contact at the lowest and highest soft level: MuJoCo's default, and a 50 ms under-damped contact
 # with the soft ground's impedance (robot/terrain.py SOFT_SOLIMP)
-SOFT_SOLREF = ((0.02, 1.0), (0.05, 0.7))
+SOFT_LEVEL_SOLREF = ((0.02, 1.0), (0.05, 0.7))
 SOFT_LEVEL_SOLIMP = ((0.9, 0.95, 0.001, 0.5, 2), SOFT_SOLIMP)
 START_SPREAD_M = 0.5              # starts land within +-0.5 m of the tile centre (the slope tiles' platform)
 # on slope tiles most starts land on the slope itself: the paper suite's slope20 rears up on the
@@ -51,7 +51,7 @@ class TerrainCurriculum:
     def contact(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ground (solref (k, 2), solimp (k, 5)) of rows: MuJoCo's default off soft tiles."""
         f = np.where(self.soft[rows], self.layout.fraction(self.level[rows]), 0.0)[:, None]
-        (ref0, ref1), (imp0, imp1) = np.asarray(SOFT_SOLREF), np.asarray(SOFT_LEVEL_SOLIMP)
+        (ref0, ref1), (imp0, imp1) = np.asarray(SOFT_LEVEL_SOLREF), np.asarray(SOFT_LEVEL_SOLIMP)
         return ref0 + f * (ref1 - ref0), imp0 + f * (imp1 - imp0)
 
     def timeconst(self, rows: np.ndarray) -> np.ndarray:
