@@ -80,6 +80,14 @@ def test_curriculum_moves_levels_and_keeps_its_state():
     np.testing.assert_array_equal(other.level, cur.level)
     with pytest.raises(ValueError, match="envs"):
         TerrainCurriculum(3, rng, 0).load(cur.state())
+    # per-type means: uneven envs on levels 0 and 8 average 4 while every other type sits on 2
+    uneven = MIXED.types.index("uneven")
+    many.level[:] = 2
+    rows = np.flatnonzero(many.kind == uneven)
+    many.level[rows[::2]], many.level[rows[1::2]] = 0, 8
+    levels = many.mean_levels()
+    assert set(levels) == set(MIXED.types) and levels["uneven"] == pytest.approx(4.0, abs=0.05)
+    assert all(v == 2.0 for t, v in levels.items() if t != "uneven")
 
 
 def test_env_on_mixed_ground_promotes_survivors_and_softens_soft_tiles():

@@ -1,5 +1,6 @@
-"""Learning curves of a run as a PNG: mean reward, mean episode length and estimator loss
-against iteration, read from the run's history.jsonl."""
+"""Learning curves of a run as a PNG: mean reward, mean episode length, estimator loss and, on
+curriculum ground, the terrain level (overall and per tile type) against iteration, read from the
+run's history.jsonl."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -23,7 +24,10 @@ def plot_learning_curves(run_dir: Path, out: Path | None = None, title: str | No
     if not history:
         return None
     out = Path(out) if out else run_dir / "learning_curves.png"
-    fig, axes = plt.subplots(len(PANELS), 1, figsize=(7, 8), sharex=True)
+    curriculum = any(r.get("terrain_level") is not None for r in history)
+    fig, axes = plt.subplots(len(PANELS) + curriculum, 1, figsize=(7, 8 + 2.5 * curriculum), sharex=True)
+    if curriculum:
+        _plot_levels(axes[-1], history)
     for ax, (key, label, scale) in zip(axes, PANELS):
         points = [(r["iteration"], r[key]) for r in history if r.get(key) is not None]
         if points:
@@ -42,3 +46,16 @@ def plot_learning_curves(run_dir: Path, out: Path | None = None, title: str | No
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _plot_levels(ax, history: list) -> None:
+    points = [(r["iteration"], r["terrain_level"]) for r in history if r.get("terrain_level") is not None]
+    ax.plot(*zip(*points), linewidth=1.5, color="black", label="all")
+    types = sorted({t for r in history for t in r.get("terrain_levels", {})})
+    for t in types:
+        per = [(r["iteration"], r["terrain_levels"][t]) for r in history if t in r.get("terrain_levels", {})]
+        ax.plot(*zip(*per), linewidth=1.0, label=t)
+    if types:
+        ax.legend(fontsize=7, ncol=4, loc="upper left")
+    ax.set_ylabel("curriculum level")
+    ax.grid(alpha=0.3)

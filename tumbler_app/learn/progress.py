@@ -77,8 +77,10 @@ class TrainingLog(Logger):
     """rsl-rl Logger with a one-line console display and JSON progress files."""
 
     def __init__(self, *args, run_dir: Path, run_meta: dict, target_iterations: int,
-                 iterations_done: int = 0, samples_done: int = 0, wall_done_s: float = 0.0, **kwargs) -> None:
+                 iterations_done: int = 0, samples_done: int = 0, wall_done_s: float = 0.0, curriculum=None,
+                 **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        self.curriculum = curriculum    # read once per iteration, off the simulation step
         self.run_dir = Path(run_dir)
         self.run_meta = run_meta
         self.target_iterations = target_iterations
@@ -120,6 +122,8 @@ class TrainingLog(Logger):
         }
         if levels:
             record["terrain_level"] = float(np.mean(levels))
+        if self.curriculum is not None:
+            record["terrain_levels"] = self.curriculum.mean_levels()
         if self.disable_logs:   # a distributed run's rank > 0: rank 0 prints and writes
             return
         if self.writer is not None:

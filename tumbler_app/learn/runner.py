@@ -57,7 +57,8 @@ class TumblerRunner(OnPolicyRunner):
         self.keep = keep
         self.logger = TrainingLog(str(run_dir), self.cfg, self.env.cfg, self.env.num_envs, self.is_distributed,
                                   self.gpu_world_size, self.gpu_global_rank, self.device, run_dir=self.run_dir,
-                                  run_meta=run_meta, target_iterations=target_iterations)
+                                  run_meta=run_meta, target_iterations=target_iterations,
+                                  curriculum=getattr(self.env, "curriculum", None))
         self.logger.git_status_repos = [tumbler_app.__file__]   # record this project's diff, not rsl-rl's
         self._last_save_time = time.monotonic()
         self._saved_iterations: int | None = None

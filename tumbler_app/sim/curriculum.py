@@ -77,6 +77,11 @@ class TerrainCurriculum:
     def mean_level(self) -> float:
         return float(self.level.mean())
 
+    def mean_levels(self) -> dict:
+        """Mean level per tile type: the overall mean hides a type whose level stalls."""
+        return {t: float(self.level[self.kind == k].mean()) for k, t in enumerate(self.layout.types)
+                if (self.kind == k).any()}
+
     def state(self) -> dict:
         return {"level": self.level.copy(), "kind": self.kind.copy()}
 
