@@ -73,7 +73,8 @@ def _train(*args):
 
 def test_a_recipe_runs_its_stages_in_order_and_resumes_with_its_curriculum(tmp_path):
     base = ["--recipe", "hind", "--run-dir", str(tmp_path), "--threads", "1", "--set", "num_envs=16",
-            "--set", "iterations=2", "--set", "robust.env.curriculum_init_level=9"]
+            "--set", "iterations=2", "--set", "robust.env.curriculum_init_level=9",
+            "--set", "rearup.env.curriculum_keep_after=0.5"]
     done = _train(*base)
     assert done.returncode == 0, done.stdout + done.stderr
     for stage in ("flat", "getup", "robust", "rearup"):
@@ -84,13 +85,14 @@ def test_a_recipe_runs_its_stages_in_order_and_resumes_with_its_curriculum(tmp_p
         assert card["recipe"]["stage"] == stage and card["commit"] == run["commit"]
     assert json.loads((tmp_path / "getup" / "run.json").read_text())["init"].endswith("flat/model_2.pt")
     assert json.loads((tmp_path / "robust" / "run.json").read_text())["env_cfg"]["randomization"] == "wide"
-    assert json.loads((tmp_path / "rearup" / "run.json").read_text())["init"].endswith("robust/model_2.pt")
+    rearup = json.loads((tmp_path / "rearup" / "run.json").read_text())
+    assert rearup["init"].endswith("robust/model_2.pt") and rearup["env_cfg"]["curriculum_keep_after"] == 0.5
     # run again: finished stages are skipped
     again = _train(*base)
     assert again.returncode == 0 and again.stdout.count("is done") == 4
     # raise the robust stage's target: it resumes, with the curriculum levels it saved
     saved = torch.load(tmp_path / "robust" / "model_2.pt", weights_only=True)["curriculum"]["level"]
-    more = _train(*base[:-4], "--set", "robust.iterations=3", "--stage", "robust", "--save-minutes", "0")
+    more = _train(*base[:-6], "--set", "robust.iterations=3", "--stage", "robust", "--save-minutes", "0")
     assert more.returncode == 0, more.stdout + more.stderr
     assert "resumed from model_2.pt" in more.stdout
     after = torch.load(tmp_path / "robust" / "model_3.pt", weights_only=True)["curriculum"]["level"]

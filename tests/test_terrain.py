@@ -80,6 +80,12 @@ def test_curriculum_moves_levels_and_keeps_its_state():
     np.testing.assert_array_equal(other.level, cur.level)
     with pytest.raises(ValueError, match="envs"):
         TerrainCurriculum(3, rng, 0).load(cur.state())
+    # with keep_after, a fall late in the episode keeps the level; an early one still lowers it
+    late = TerrainCurriculum(4, np.random.default_rng(2), max_init_level=0, keep_after=0.5)
+    late.level[:] = 3
+    late.update(np.arange(4), survived=np.array([1, 0, 0, 0], bool), fell=np.array([0, 1, 1, 0], bool),
+                progress=np.array([1.0, 0.3, 0.7, 1.0]))
+    np.testing.assert_array_equal(late.level, [4, 2, 3, 3])
     # per-type means: uneven envs on levels 0 and 8 average 4 while every other type sits on 2
     uneven = MIXED.types.index("uneven")
     many.level[:] = 2

@@ -32,7 +32,8 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
-                  "episode_s", "randomization", "push_interval_range", "curriculum_init_level")
+                  "episode_s", "randomization", "push_interval_range", "curriculum_init_level",
+                  "curriculum_keep_after")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy (docs/decisions.md, "Handover bank size")
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -200,7 +201,8 @@ def make_env(settings: dict, seed: int):
                        randomization=settings.get("randomization") or "narrow",
                        push_interval_range=tuple(settings["push_interval_range"])
                        if settings.get("push_interval_range") else None,
-                       curriculum_init_level=settings.get("curriculum_init_level") or 0)
+                       curriculum_init_level=settings.get("curriculum_init_level") or 0,
+                       curriculum_keep_after=settings.get("curriculum_keep_after"))
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)

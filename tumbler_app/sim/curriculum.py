@@ -27,16 +27,23 @@ SLOPE_START_SPREAD_M = 1.5
 
 class TerrainCurriculum:
     def __init__(self, num_envs: int, rng: np.random.Generator, max_init_level: int,
-                 layout: MixedLayout = MIXED):
+                 layout: MixedLayout = MIXED, keep_after: float | None = None):
         self.layout, self.rng = layout, rng
+        # a fall after this share of the episode keeps the level (None: every fall lowers it);
+        # legged_gym lowers a level on distance walked, so a robot that falls late still rises
+        self.keep_after = keep_after
         # uneven tiles twice as often as the others: the paper's comparison is on uneven ground
         pattern = np.repeat(np.arange(len(layout.types)), [2 if t == "uneven" else 1 for t in layout.types])
         self.kind = pattern[np.arange(num_envs) % len(pattern)]
         self.level = rng.integers(0, min(max_init_level, layout.levels - 1) + 1, num_envs)
         self.soft = self.kind == layout.types.index("soft")
 
-    def update(self, rows: np.ndarray, survived: np.ndarray, fell: np.ndarray) -> None:
-        """One level up for rows that survived their episode, one down for rows that fell."""
+    def update(self, rows: np.ndarray, survived: np.ndarray, fell: np.ndarray,
+               progress: np.ndarray | None = None) -> None:
+        """One level up for rows that survived their episode, one down for rows that fell (before
+        keep_after of it, where set; progress: the share of the episode each row had run)."""
+        if self.keep_after is not None and progress is not None:
+            fell = fell & (progress < self.keep_after)
         level = self.level[rows] + survived.astype(int) - fell.astype(int)
         top = level >= self.layout.levels
         level[top] = self.rng.integers(0, self.layout.levels, int(top.sum()))

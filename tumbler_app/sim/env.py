@@ -74,6 +74,7 @@ class EnvConfig:
     righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
+    curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
 
     def validate(self) -> None:
         get_mode(self.mode)
@@ -133,10 +134,12 @@ class TumblerEnv:
             ranges = RANGES[cfg.randomization]
             if cfg.latency_substeps is not None:
                 ranges = replace(ranges, latency_substeps=tuple(cfg.latency_substeps))
-        self.curriculum = (TerrainCurriculum(n, self.rng, cfg.curriculum_init_level)
+        self.curriculum = (TerrainCurriculum(n, self.rng, cfg.curriculum_init_level,
+                                             keep_after=cfg.curriculum_keep_after)
                            if terrain.kind == "mixed" else None)
         self._survived = np.zeros(n, bool)    # why the rows being reset ended: read by the curriculum
         self._fell = np.zeros(n, bool)
+        self._progress = np.zeros(n)          # the share of its episode a row had run when it ended
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting)
         self.q_default = np.array(names.DEFAULT_POSE)
@@ -215,6 +218,7 @@ class TumblerEnv:
         if len(done_rows):
             self._survived[done_rows] = timed_out[done_rows] & ~terminated[done_rows]
             self._fell[done_rows] = terminated[done_rows]
+            self._progress[done_rows] = self._episode_length[done_rows] / self.max_episode_length
             self._reset_rows(done_rows)
             q = self._measure()
             self.roll_potential[done_rows] = roll_potential(q["gravity_body"][done_rows])
@@ -402,7 +406,7 @@ class TumblerEnv:
     def _reset_rows(self, rows: np.ndarray) -> None:
         cfg = self.config
         if self.curriculum is not None:
-            self.curriculum.update(rows, self._survived[rows], self._fell[rows])
+            self.curriculum.update(rows, self._survived[rows], self._fell[rows], self._progress[rows])
             self._survived[rows] = self._fell[rows] = False
             self.curriculum.apply(self.physics.models, rows)
         self.dr.resample(rows)

@@ -26,6 +26,7 @@ class EnvStage:
     righting: float | None = None
     episode_s: float | None = None
     curriculum_init_level: int | None = None
+    curriculum_keep_after: float | None = None
 
 
 @dataclass(frozen=True)
