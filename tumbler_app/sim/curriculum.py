@@ -1,8 +1,9 @@
 """The terrain curriculum on the mixed training ground (robot/terrain.py MixedLayout), after
 legged_gym's: each env keeps a tile type for the run and a difficulty level; an env whose episode
-ran to its timeout moves one level up, one that fell moves one level down, and an env that passes
-the top level is sent to a random level so the hardest tiles never empty out (Rudin et al. 2022,
-"Learning to Walk in Minutes Using Massively Parallel Deep RL", sec. 3.1).
+ran to its timeout moves one level up, one that fell moves one level down (with keep_after, only
+one that fell before that share of its episode), and an env that passes the top level is sent
+to a random level so the hardest tiles never empty out (Rudin et al. 2022, "Learning to Walk in
+Minutes Using Massively Parallel Deep RL", sec. 3.1).
 
 Soft tiles are flat: their softness is the contact of that env's own model (one MjModel per env),
 set here from the level, since a heightfield has one contact setting for all its cells.  It runs
