@@ -94,3 +94,51 @@ def test_torque_motors_driven_through_the_controllers_pd_move_like_the_servos():
     assert np.abs(h_servo - h_motor).max() < 0.01
     assert np.abs(q_servo - q_motor).max() < 0.05
     assert 0.2 < h_motor[-1] < 0.4                # and it stands
+
+
+class _Recorder:
+    """A policy that asks for one fixed action and keeps what it was shown."""
+
+    def __init__(self, action):
+        self.action, self.seen = np.asarray(action, np.float32), []
+
+    def __call__(self, obs, history):
+        self.seen.append((np.array(obs, copy=True), np.array(history, copy=True)))
+        batch = np.asarray(obs).shape[0]
+        return np.tile(self.action, (batch, 1)), np.zeros((batch, 6), np.float32)
+
+
+def test_a_switched_policy_reads_a_zero_previous_action_in_the_env_and_in_the_controller():
+    """A mode switch hands the new policy a previous action of zero (its training episodes begin
+    so) and the history as it was: the eval's Runner and the app's Controller alike."""
+    from tumbler_app.sim import observations as ob
+    from tumbler_app.sim.rollout import Runner
+    a = np.linspace(-1.0, 1.0, 12)
+    shown = {}
+    env = TumblerEnv(EnvConfig(mode="quad", num_envs=2, threads=1, seed=0, randomize=False, noise=False,
+                               pushes=False))
+    old, new = _Recorder(a), _Recorder(np.zeros(12))
+    run = Runner(env, old)
+    for _ in range(5):
+        run.step()
+    run.hand_over(new)
+    run.step()
+    shown["env"] = new.seen[0]
+    model = build_model("plane")
+    data = mujoco.MjData(model)
+    data.qpos[2] = 0.36
+    data.qpos[7:19] = names.DEFAULT_POSE
+    mujoco.mj_forward(model, data)
+    old, new = _Recorder(a), _Recorder(np.zeros(12))
+    controller = Controller(model, old)
+    for _ in range(5):
+        controller.step(data, np.zeros(3))
+        mujoco.mj_step(model, data, nstep=controller.substeps)
+    controller.set_policy(new)
+    controller.step(data, np.zeros(3))
+    shown["controller"] = new.seen[0]
+    for side, (obs, history) in shown.items():
+        frames = history[0].reshape(ob.HISTORY_LEN, ob.OBS_DIM)
+        assert not obs[0, ob.ACTION_SLOT].any(), side                     # no action of the old policy
+        np.testing.assert_array_equal(frames[-1], obs[0], err_msg=side)    # the newest frame is o_t
+        np.testing.assert_allclose(frames[:-1, ob.ACTION_SLOT], np.tile(a, (3, 1)), err_msg=side)   # the past stays

@@ -80,9 +80,11 @@ class Controller:
         self._fresh = True
 
     def set_policy(self, policy) -> None:
-        """Swap the policy live (mode switch): state and history carry over, so the robot
-        transitions from where it is instead of being teleported."""
+        """Swap the policy live (mode switch): the robot's state carries over, so it transitions
+        from where it is; its previous-action input starts at zero, as in the new policy's
+        training episodes, and the history carries over (TumblerEnv.forget_action)."""
         self.policy = policy
+        self.prev_action[:] = 0.0
 
     def reset(self) -> None:
         self.history[:] = 0.0

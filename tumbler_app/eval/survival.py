@@ -112,7 +112,7 @@ def _switch_rate(policies: dict, a: str, b: str, agents: int, seed: int, before_
     handovers = ([("quad", via_quad_s)] if via_quad_s > 0 else []) + [(b, after_s)]
     t = 0
     for mode, seconds in handovers:
-        run.policy = policies[mode]
+        run.hand_over(policies[mode])
         for _ in range(int(round(seconds / CONTROL_DT))):
             q = run.step()
             track.update(q, t)
@@ -166,8 +166,10 @@ def recovery_with_quad(policy, quad_policy, mode: str, agents: int = 100, seed: 
         # upright as a quadruped (a trotting quad policy seldom has all four feet down at once)
         on_four_feet = four.standing(q) & ~q["trunk_contact"]
         lying = ~standing & ~on_four_feet
-        take, _ = handover.update(lying & (track.stand_step < 0), on_four_feet)
+        take, give = handover.update(lying & (track.stand_step < 0), on_four_feet)
         helped |= take
+        if (take | give).any():      # the policy that takes over forgets the other's last action
+            run.hand_over(None, np.flatnonzero(take | give))
     env.close()
     ok = track.stand_step >= 0
     return {"suite": "recovery", "mode": mode, "agents": agents, "limit_s": limit_s, "with_quad": True,

@@ -58,6 +58,6 @@ def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed
             raise ValueError(f"{source}: the {mode} policy never stood, so it leaves no handover states")
         states.append(got)
         modes += [mode] * len(got)
-        counts[mode] = len(got)
+        counts[mode] = counts.get(mode, 0) + len(got)   # two files of one mode add up
     save_start_bank(path, np.concatenate(states), np.array(modes), [str(p) for p in policy_paths])
     return {"path": str(path), "states": counts}

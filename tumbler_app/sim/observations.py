@@ -16,6 +16,7 @@ ESTIMATE_DIM = 6           # body velocity (3, m/s, base frame) + CoM-CoP vector
 ANG_VEL_SCALE = 0.25
 DOF_VEL_SCALE = 0.05
 COMMAND_SCALE = np.array([2.0, 2.0, 0.25])
+ACTION_SLOT = slice(33, 45)   # where o_t holds the previous action
 ACTION_SCALE = 0.25        # joint target = default + 0.25 * action (authors)
 # |action| <= 10: targets within 2.5 rad of the default pose.  With 4 (1 rad) the rear thighs of
 # a robot standing on its hind legs (q ~1.8-2.2 vs default 1.0) sat at the clip half the time.
@@ -58,7 +59,7 @@ def build_observation(ang_vel: np.ndarray, gravity_b: np.ndarray, command: np.nd
     out[..., 6:9] = command * COMMAND_SCALE
     out[..., 9:21] = q - q_default
     out[..., 21:33] = qdot * DOF_VEL_SCALE
-    out[..., 33:45] = prev_action
+    out[..., ACTION_SLOT] = prev_action
     return out
 
 

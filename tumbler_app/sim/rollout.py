@@ -100,6 +100,15 @@ class Runner:
         self.step_count += 1
         return self.env.measure()
 
+    def hand_over(self, policy, rows: np.ndarray | None = None) -> None:
+        """Rows (default all) that policy takes over from here, as the app's Controller hands over:
+        the previous-action input zeroed (TumblerEnv.forget_action).  A caller that mixes
+        policies per row passes policy=None and picks the actions itself."""
+        if policy is not None:
+            self.policy = policy
+        self.env.forget_action(rows)
+        self.obs = self.env.get_observations()
+
     @property
     def time_s(self) -> float:
         return self.step_count * CONTROL_DT
