@@ -8,8 +8,9 @@ from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 STANDUP_ENV = dict(reset_shares=(0.7, 0.3, 0.0), episode_s=6.0)
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.5, 0.5, 0.0))
 ROBUST_PPO = FINETUNE_PPO
-# the shipped front.pt is this stage at its end (checkpoints/train/front-robust has run on since)
-ROBUST_ITERATIONS = 1225
+# the shipped front.pt is this stage at 2165, with late falls keeping the level from 1987 on (its
+# card's command; checkpoints/train/front-robust has run on since)
+ROBUST_ITERATIONS = 2165
 
 
 def default_config() -> Recipe:
