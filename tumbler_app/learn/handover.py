@@ -47,7 +47,7 @@ def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> n
 def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed: int = 1000,
                          threads: int = 2) -> dict:
     """Record the bank of every bipedal policy in policy_paths into path; a summary dict."""
-    states, modes, counts = [], [], {}
+    recorded, modes = [], []
     for source in policy_paths:
         policy = load_policy(source)
         mode = policy.meta["mode"]
@@ -56,8 +56,23 @@ def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed
         got = record_walking_states(policy, agents, seed, threads)
         if len(got) == 0:
             raise ValueError(f"{source}: the {mode} policy never stood, so it leaves no handover states")
-        states.append(got)
-        modes += [mode] * len(got)
-        counts[mode] = counts.get(mode, 0) + len(got)   # two files of one mode add up
-    save_start_bank(path, np.concatenate(states), np.array(modes), [str(p) for p in policy_paths])
+        recorded.append(got)
+        modes.append(mode)
+    kept = balance_by_mode(recorded, modes, np.random.default_rng(seed))
+    counts = {}
+    for mode, got in zip(modes, kept):
+        counts[mode] = counts.get(mode, 0) + len(got)
+    save_start_bank(path, np.concatenate(kept), np.repeat(modes, [len(k) for k in kept]),
+                    [str(p) for p in policy_paths])
     return {"path": str(path), "states": counts}
+
+
+def balance_by_mode(recorded: list, modes: list, rng: np.random.Generator) -> list:
+    """Subsample so each mode holds as many states as the smallest, split evenly among its
+    files: a bank is drawn uniformly, and a second hind file must not halve the front starts."""
+    per_mode = min(sum(len(r) for r, m in zip(recorded, modes) if m == mode) for mode in set(modes))
+    kept = []
+    for got, mode in zip(recorded, modes):
+        n = min(len(got), per_mode // modes.count(mode))
+        kept.append(got[np.sort(rng.choice(len(got), n, replace=False))])
+    return kept
