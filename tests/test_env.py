@@ -379,6 +379,31 @@ def test_start_bank_starts_quad_episodes_from_recorded_states(tmp_path):
     assert 0.35 < from_bank.mean() < 0.65
 
 
+def test_a_banked_start_moves_as_the_live_switch_it_was_recorded_from(tmp_path):
+    """Through one control step of latency the recorded policy's targets still act, at a live
+    switch and at a banked start alike; a bank without them jerks the legs towards the default pose."""
+    from tumbler_app.sim.start_bank import save_start_bank
+    quiet = dict(reset_shares=(0.0, 1.0, 0.0), pushes=False, randomize=False, noise=False)
+    source = make(mode="hind", **quiet)
+    source.dr.latency[:] = 4                      # every substep of a step applies the step before's target
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        source.step(torch.from_numpy(rng.uniform(-2, 2, (16, 12))))
+    recorded, targets = source.physics.state.copy(), source.targets.copy()
+    with_targets = save_start_bank(tmp_path / "a.npz", recorded, np.array(["hind"] * 16), [], targets=targets)
+    without = save_start_bank(tmp_path / "b.npz", recorded, np.array(["hind"] * 16), [])
+    source.forget_action()
+    source.step(torch.zeros(16, 12))
+    live = source.physics.state[:, source.qadr]
+    for bank, expect_same in ((with_targets, True), (without, False)):
+        env = make(mode="quad", start_bank=str(bank), start_bank_share=1.0, **quiet)
+        env.dr.latency[:] = 4
+        origin = np.abs(env.physics.state[:, None, env.qadr] - recorded[None, :, env.qadr]).max(axis=2).argmin(axis=1)
+        env.step(torch.zeros(16, 12))
+        gap = np.abs(env.physics.state[:, env.qadr] - live[origin]).max()
+        assert (gap < 1e-6) if expect_same else (gap > 1e-2), gap
+
+
 def test_start_bank_refuses_bad_files_and_modes(tmp_path):
     from tumbler_app.sim.start_bank import StartBankError, save_start_bank
     env = make(mode="quad")
@@ -391,6 +416,9 @@ def test_start_bank_refuses_bad_files_and_modes(tmp_path):
         make(mode="quad", start_bank=str(corrupt))
     with pytest.raises(StartBankError, match="no such file"):
         make(mode="quad", start_bank=str(tmp_path / "missing.npz"))
+    with pytest.raises(StartBankError, match=r"need \(4, 3, 12\)"):
+        save_start_bank(tmp_path / "t.npz", np.zeros((4, env.physics.nstate)), np.array(["hind"] * 4), [],
+                        targets=np.zeros((4, 12)))
     with pytest.raises(ValueError, match="quad envs only"):
         make(mode="hind", start_bank=str(wrong))
 

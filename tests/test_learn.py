@@ -539,10 +539,9 @@ def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_
 def test_a_handover_bank_gives_each_mode_the_same_share_however_many_files_it_has():
     from tumbler_app.learn.handover import balance_by_mode
     rng = np.random.default_rng(0)
-    front, hind_a, hind_b = np.arange(60.0)[:, None], np.arange(100.0)[:, None], 100 + np.arange(80.0)[:, None]
-    kept = balance_by_mode([front, hind_a, hind_b], ["front", "hind", "hind"], rng)
+    kept = balance_by_mode([60, 100, 80], ["front", "hind", "hind"], rng)
     assert [len(k) for k in kept] == [60, 30, 30]          # front 60 = hind 30 + 30
-    assert np.array_equal(kept[0], front)                  # the smallest mode keeps all it has
-    assert len(np.unique(kept[1])) == 30 and set(kept[2][:, 0]) <= set(hind_b[:, 0])   # distinct, own file's
-    one_each = balance_by_mode([front, hind_a], ["front", "hind"], rng)
+    assert np.array_equal(kept[0], np.arange(60))          # the smallest mode keeps all it has
+    assert len(np.unique(kept[1])) == 30 and kept[2].max() < 80   # distinct, within its own file
+    one_each = balance_by_mode([60, 100], ["front", "hind"], rng)
     assert [len(k) for k in one_each] == [60, 60]

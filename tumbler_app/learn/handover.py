@@ -22,13 +22,15 @@ WALK_S = (1.5, 8.0)          # keep states from 1.5 s (risen) to 8 s
 COMMANDS = ((-0.3, 0.5), (-0.2, 0.2), (-0.4, 0.4))   # vx, vy (m/s), yaw rate (rad/s)
 
 
-def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> np.ndarray:
+def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """The kept states (k, nstate) and the joint targets acting in them (k, 3, 12), less each
+    robot's joint offsets."""
     mode = policy.meta["mode"]
     env = eval_env(mode, agents, seed=seed, seconds=WALK_S[1], threads=threads)
     rng = np.random.default_rng(seed)
     run = Runner(env, policy)
     track = PostureTracker(mode, agents)
-    kept = []
+    kept, targets = [], []
     every = int(round(SNAPSHOT_S / CONTROL_DT))
     for t in range(int(WALK_S[1] / CONTROL_DT)):
         if t % int(2.0 / CONTROL_DT) == 0:
@@ -40,39 +42,40 @@ def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> n
         if t * CONTROL_DT >= WALK_S[0] and t % every == 0:
             good = ~track.failed & track.standing(q)
             kept.append(env.physics.state[good].copy())
+            targets.append(env.targets[good] - env.dr.joint_offset[good, None, :])
     env.close()
-    return np.concatenate(kept)
+    return np.concatenate(kept), np.concatenate(targets)
 
 
 def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed: int = 1000,
                          threads: int = 2) -> dict:
     """Record the bank of every bipedal policy in policy_paths into path; a summary dict."""
-    recorded, modes = [], []
+    recorded, recorded_targets, modes = [], [], []
     for source in policy_paths:
         policy = load_policy(source)
         mode = policy.meta["mode"]
         if mode == "quad":
             raise ValueError(f"{source}: a quad policy; the handover bank records the hind and front policies")
-        got = record_walking_states(policy, agents, seed, threads)
+        got, got_targets = record_walking_states(policy, agents, seed, threads)
         if len(got) == 0:
             raise ValueError(f"{source}: the {mode} policy never stood, so it leaves no handover states")
         recorded.append(got)
+        recorded_targets.append(got_targets)
         modes.append(mode)
-    kept = balance_by_mode(recorded, modes, np.random.default_rng(seed))
+    picks = balance_by_mode([len(r) for r in recorded], modes, np.random.default_rng(seed))
     counts = {}
-    for mode, got in zip(modes, kept):
-        counts[mode] = counts.get(mode, 0) + len(got)
-    save_start_bank(path, np.concatenate(kept), np.repeat(modes, [len(k) for k in kept]),
-                    [str(p) for p in policy_paths])
+    for mode, pick in zip(modes, picks):
+        counts[mode] = counts.get(mode, 0) + len(pick)
+    save_start_bank(path, np.concatenate([r[p] for r, p in zip(recorded, picks)]),
+                    np.repeat(modes, [len(p) for p in picks]), [str(p) for p in policy_paths],
+                    targets=np.concatenate([t[p] for t, p in zip(recorded_targets, picks)]))
     return {"path": str(path), "states": counts}
 
 
-def balance_by_mode(recorded: list, modes: list, rng: np.random.Generator) -> list:
-    """Subsample so each mode holds as many states as the smallest, split evenly among its
-    files: a bank is drawn uniformly, and a second hind file must not halve the front starts."""
-    per_mode = min(sum(len(r) for r, m in zip(recorded, modes) if m == mode) for mode in set(modes))
-    kept = []
-    for got, mode in zip(recorded, modes):
-        n = min(len(got), per_mode // modes.count(mode))
-        kept.append(got[np.sort(rng.choice(len(got), n, replace=False))])
-    return kept
+def balance_by_mode(sizes: list, modes: list, rng: np.random.Generator) -> list:
+    """Which of each file's recorded states to keep (sorted indices), so each mode holds as many
+    as the smallest, split evenly among its files: a bank is drawn uniformly, and a second hind
+    file must not halve the front starts."""
+    per_mode = min(sum(n for n, m in zip(sizes, modes) if m == mode) for mode in set(modes))
+    return [np.sort(rng.choice(n, min(n, per_mode // modes.count(mode)), replace=False))
+            for n, mode in zip(sizes, modes)]

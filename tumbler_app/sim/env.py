@@ -434,10 +434,11 @@ class TumblerEnv:
         banked = np.zeros(len(own), bool)
         if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
             banked = self.rng.random(len(own)) < cfg.start_bank_share
+        bank_targets = None
         if banked.any():
             xy, _ = self.starts.spawn_xy_yaw(own[banked])
-            own_states[banked] = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy, self.ground,
-                                                  self.base_qpos)
+            own_states[banked], bank_targets = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy,
+                                                                self.ground, self.base_qpos)
         states[kind == 1] = own_states
         states[kind == 2] = self.starts.fallen(fallen)
         self.physics.state[rows] = states
@@ -452,6 +453,8 @@ class TumblerEnv:
         self.actions[rows] = 0.0
         self.prev_actions[rows] = 0.0
         self.targets[rows] = self.q_default
+        if bank_targets is not None:        # the recorded policy's targets act through the latency, as at a switch
+            self.targets[own[banked]] = bank_targets + self.dr.joint_offset[own[banked], None, :]
         self.air_time[rows] = 0.0
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0

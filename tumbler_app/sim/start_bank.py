@@ -7,12 +7,18 @@ and more training on static starts did not close that gap (docs/decisions.md, "H
 bank").  So we record the states of the bipedal policies walking and start a share of the quad
 episodes from them (the training runs record the bank themselves: learn/handover.py).
 
-The file is a plain .npz (no pickles): states (k, nstate) in MuJoCo's FULLPHYSICS layout, and
-the modes they came from.
+A live switch leaves the previous policy's joint targets acting through the control latency, so a
+banked start carries them too: with the default pose's targets instead, the first 0-20 ms jerk
+the lifted legs towards that pose (docs/decisions.md, "Banked starts keep the recorded targets").
+
+The file is a plain .npz (no pickles): states (k, nstate) in MuJoCo's FULLPHYSICS layout, the
+targets (k, 3, 12) the policy was applying (newest first, less the recording robot's joint
+offsets; banks recorded before they were kept have none), and the modes they came from.
 """
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,45 +28,59 @@ class StartBankError(ValueError):
     pass
 
 
-def save_start_bank(path: str | os.PathLike, states: np.ndarray, modes: np.ndarray, sources: list[str]) -> Path:
+@dataclass(frozen=True)
+class StartBank:
+    states: np.ndarray             # (k, nstate)
+    targets: np.ndarray | None     # (k, 3, 12) or None: start from the default pose's targets
+
+
+def save_start_bank(path: str | os.PathLike, states: np.ndarray, modes: np.ndarray, sources: list[str],
+                    targets: np.ndarray | None = None) -> Path:
     path = Path(path)
     if states.ndim != 2 or len(states) == 0:
         raise StartBankError(f"a start bank needs a non-empty (k, nstate) array, got shape {states.shape}")
     if len(modes) != len(states):
         raise StartBankError(f"{len(modes)} mode labels for {len(states)} states")
+    if targets is not None and targets.shape != (len(states), 3, 12):
+        raise StartBankError(f"targets of shape {targets.shape} for {len(states)} states, need ({len(states)}, 3, 12)")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
+    extra = {} if targets is None else {"targets": targets.astype(np.float64)}
     np.savez_compressed(tmp, states=states.astype(np.float64), modes=np.asarray(modes, dtype="U8"),
-                        sources=np.asarray(sources, dtype="U400"))
+                        sources=np.asarray(sources, dtype="U400"), **extra)
     os.replace(tmp, path)
     return path
 
 
-def load_start_bank(path: str | os.PathLike, nstate: int) -> np.ndarray:
-    """The states of a bank file, checked against this model's state size."""
+def load_start_bank(path: str | os.PathLike, nstate: int) -> StartBank:
+    """The states (and targets, where kept) of a bank file, checked against this model's state size."""
     path = Path(path)
     if not path.is_file():
         raise StartBankError(f"start bank {path}: no such file")
     try:
         with np.load(path, allow_pickle=False) as data:
             states = np.array(data["states"], dtype=np.float64)
+            targets = np.array(data["targets"], dtype=np.float64) if "targets" in data.files else None
     except (OSError, ValueError, KeyError) as exc:
         raise StartBankError(f"start bank {path}: not a readable bank file ({exc})") from None
     if states.ndim != 2 or states.shape[1] != nstate or len(states) == 0:
         raise StartBankError(f"start bank {path}: states of shape {states.shape}, this model needs (k, {nstate})")
     if not np.isfinite(states).all():
         raise StartBankError(f"start bank {path}: holds non-finite states")
-    return states
+    if targets is not None and (targets.shape != (len(states), 3, 12) or not np.isfinite(targets).all()):
+        raise StartBankError(f"start bank {path}: targets of shape {targets.shape}, need ({len(states)}, 3, 12), finite")
+    return StartBank(states, targets)
 
 
-def draw_bank_states(bank: np.ndarray, k: int, rng: np.random.Generator, xy: np.ndarray, ground,
-                     base_qpos: np.ndarray) -> np.ndarray:
+def draw_bank_states(bank: StartBank, k: int, rng: np.random.Generator, xy: np.ndarray, ground,
+                     base_qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """k random states of the bank, moved to the spawn positions xy (k, 2) and onto the ground
     there (keeping each state's height above the ground it was recorded on: flat, z = 0), with
-    the clock at zero as after any reset."""
-    st = bank[rng.integers(0, len(bank), k)].copy()
+    the clock at zero as after any reset; and their targets (None if the bank has none)."""
+    pick = rng.integers(0, len(bank.states), k)
+    st = bank.states[pick].copy()
     st[:, 0] = 0.0
     st[:, base_qpos[0]] = xy[:, 0]
     st[:, base_qpos[1]] = xy[:, 1]
     st[:, base_qpos[2]] += ground(xy[:, 0], xy[:, 1])
-    return st
+    return st, None if bank.targets is None else bank.targets[pick].copy()
