@@ -99,9 +99,10 @@ def test_a_recipe_runs_its_stages_in_order_and_resumes_with_its_curriculum(tmp_p
     # one more iteration (24 steps) moves only the envs whose episodes ended, a level per episode
     assert (after == saved).float().mean() > 0.5 and (after - saved).abs().max() <= 3
     assert saved.float().mean() > 2     # began on levels 0-9 as set, not on the default 0-3
-    # the history's per-type levels are the curriculum's at that iteration's end
+    # the history's overall and per-type levels are the curriculum's at that iteration's end
     kind = torch.load(tmp_path / "robust" / "model_3.pt", weights_only=True)["curriculum"]["kind"]
     last = json.loads((tmp_path / "robust" / "history.jsonl").read_text().splitlines()[-1])
     assert last["iteration"] == 3 and set(last["terrain_levels"]) == set(MIXED.types)
+    assert last["terrain_level"] == pytest.approx(after.float().mean().item())
     for k, t in enumerate(MIXED.types):
         assert last["terrain_levels"][t] == pytest.approx(after[kind == k].float().mean().item())

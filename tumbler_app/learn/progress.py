@@ -16,8 +16,6 @@ import statistics
 import time
 from pathlib import Path
 
-import numpy as np
-
 from rsl_rl.utils.logger import Logger
 
 PROGRESS_FILE = "progress.json"
@@ -91,8 +89,6 @@ class TrainingLog(Logger):
 
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float,
             loss_dict: dict, learning_rate: float, action_std, rnd_weight=None, **kwargs) -> None:
-        # the env's curriculum level, read before rsl-rl's log clears its per-step extras
-        levels = [e["/terrain_level"] for e in self.ep_extras if "/terrain_level" in e]
         # rsl-rl writes the tensorboard scalars here; its console block is swallowed.
         with contextlib.redirect_stdout(io.StringIO()):
             super().log(it, start_it, total_it, collect_time, learn_time, loss_dict, learning_rate,
@@ -120,14 +116,15 @@ class TrainingLog(Logger):
             "eta_s": remaining * statistics.mean(self._recent_iteration_s),
             "time": time.time(),
         }
-        if levels:
-            record["terrain_level"] = float(np.mean(levels))
-        if self.curriculum is not None:
+        if self.curriculum is not None:    # both read at the iteration's end
+            record["terrain_level"] = self.curriculum.mean_level()
             record["terrain_levels"] = self.curriculum.mean_levels()
         if self.disable_logs:   # a distributed run's rank > 0: rank 0 prints and writes
             return
         if self.writer is not None:
             self.writer.add_scalar("Perf/samples_per_s", record["samples_per_s"], it)
+            if "terrain_level" in record:
+                self.writer.add_scalar("Curriculum/terrain_level", record["terrain_level"], it)
         print(format_line(record, self.target_iterations), flush=True)
         with open(self.run_dir / HISTORY_FILE, "a") as f:
             f.write(json.dumps(record) + "\n")

@@ -224,8 +224,6 @@ class TumblerEnv:
         done_rows = np.flatnonzero(dones)
         log = {"/upright": float((q["up_cos"] > STAND_COS).mean()), "/unstable_resets": float(self.unstable_resets)}
         log.update({f"/reward/{k}": v for k, v in parts.items()})
-        if self.curriculum is not None:
-            log["/terrain_level"] = self.curriculum.mean_level()
         if len(done_rows):
             self._survived[done_rows] = timed_out[done_rows] & ~terminated[done_rows]
             self._fell[done_rows] = terminated[done_rows]
