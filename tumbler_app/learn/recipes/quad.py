@@ -19,7 +19,13 @@ ROBUST_ITERATIONS = 629
 # it (docs/decisions.md, "Handover on the mixed ground"): its starts again, on the robust ground.
 ROBUST_HANDOVER = Stage("robust-handover", 300, env=replace(ROBUST_ENV, reset_shares=(0.3, 0.4, 0.3),
                                                      handover_from=HANDOVER, bank_share=0.8), ppo=ROBUST_PPO)
-ROBUST_THEN = (ROBUST_HANDOVER,)
+# The handover again with banked starts that keep the recorded targets, on the three bipedal files
+# the app offers, late falls keeping the curriculum level (docs/decisions.md, "Banked starts keep
+# the recorded targets").
+REHANDOVER = Stage("rehandover", 400, env=replace(ROBUST_HANDOVER.env, curriculum_keep_after=0.5,
+                                                  handover_from=(*HANDOVER, "checkpoints/hind-robust.pt")),
+                   ppo=ROBUST_PPO)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER)
 
 
 def default_config() -> Recipe:
