@@ -188,7 +188,7 @@ class LiveSimulation:
 
     def replace_policy(self, mode: str, policy, name: str) -> None:
         """Another checkpoint for `mode` (the picker); in use at once if `mode` is driving, with the
-        robot's state carried over and the controller starting afresh, as at a mode switch."""
+        robot's state and the controller's history carried over as for a mode switch."""
         self.policies[mode] = policy
         if self.mode == mode:
             self.controller.set_policy(policy)
