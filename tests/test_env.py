@@ -392,7 +392,7 @@ def test_a_banked_start_moves_as_the_live_switch_it_was_recorded_from(tmp_path):
     recorded, targets = source.physics.state.copy(), source.targets.copy()
     with_targets = save_start_bank(tmp_path / "a.npz", recorded, np.array(["hind"] * 16), [], targets=targets)
     without = save_start_bank(tmp_path / "b.npz", recorded, np.array(["hind"] * 16), [])
-    source.forget_past()
+    source.forget_action()
     source.step(torch.zeros(16, 12))
     live = source.physics.state[:, source.qadr]
     for bank, expect_same in ((with_targets, True), (without, False)):

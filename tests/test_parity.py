@@ -108,9 +108,9 @@ class _Recorder:
         return np.tile(self.action, (batch, 1)), np.zeros((batch, 6), np.float32)
 
 
-def test_a_switched_policy_begins_as_its_training_episodes_in_the_env_and_in_the_controller():
-    """A mode switch hands the new policy a previous action of zero and a history of the present
-    frame only (its training episodes begin so): the eval's Runner and the app's Controller alike."""
+def test_a_switched_policy_reads_a_zero_previous_action_in_the_env_and_in_the_controller():
+    """A mode switch hands the new policy a previous action of zero (its training episodes begin
+    so) and the history as it was: the eval's Runner and the app's Controller alike."""
     from tumbler_app.sim import observations as ob
     from tumbler_app.sim.rollout import Runner
     a = np.linspace(-1.0, 1.0, 12)
@@ -140,4 +140,5 @@ def test_a_switched_policy_begins_as_its_training_episodes_in_the_env_and_in_the
     for side, (obs, history) in shown.items():
         frames = history[0].reshape(ob.HISTORY_LEN, ob.OBS_DIM)
         assert not obs[0, ob.ACTION_SLOT].any(), side                     # no action of the old policy
-        np.testing.assert_array_equal(frames, np.tile(obs[0], (ob.HISTORY_LEN, 1)), err_msg=side)   # o_t only
+        np.testing.assert_array_equal(frames[-1], obs[0], err_msg=side)    # the newest frame is o_t
+        np.testing.assert_allclose(frames[:-1, ob.ACTION_SLOT], np.tile(a, (3, 1)), err_msg=side)   # the past stays

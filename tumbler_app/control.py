@@ -81,11 +81,10 @@ class Controller:
 
     def set_policy(self, policy) -> None:
         """Swap the policy live (mode switch): the robot's state carries over, so it transitions
-        from where it is; its previous action and its history start afresh, as in the new
-        policy's training episodes (TumblerEnv.forget_past)."""
+        from where it is; its previous-action input starts at zero, as in the new policy's
+        training episodes, and the history carries over (TumblerEnv.forget_action)."""
         self.policy = policy
         self.prev_action[:] = 0.0
-        self._fresh = True
 
     def reset(self) -> None:
         self.history[:] = 0.0

@@ -184,17 +184,16 @@ class TumblerEnv:
             "estimator_target": torch.from_numpy(self.estimator_target.copy()),
         }, batch_size=[self.num_envs])
 
-    def forget_past(self, rows: np.ndarray | None = None) -> None:
-        """A policy taking over mid-episode (a mode switch) begins as its training episodes do: a
-        previous action of zero and a history of the present frame only, not the frames and the
-        actions of the policy before it; the physics, joint targets included, carry on
-        (docs/decisions.md, "Banked starts keep the recorded targets")."""
+    def forget_action(self, rows: np.ndarray | None = None) -> None:
+        """A policy taking over mid-episode (a mode switch) reads a previous action of zero, as at
+        the start of its training episodes, not the last output of the policy before it; the
+        history the estimator reads carries over (docs/decisions.md, "A handover forgets the
+        previous action")."""
         rows = np.arange(self.num_envs) if rows is None else np.asarray(rows)
         self.actions[rows] = 0.0
         self.prev_actions[rows] = 0.0
-        for frame in (self.obs, self.clean_obs):
+        for frame in (self.obs, self.clean_obs, self.history[:, -ob.OBS_DIM:]):
             frame[rows, ob.ACTION_SLOT] = 0.0
-        ob.fill_history(self.history, self.obs, rows)
 
     def step(self, actions):
         a = actions.detach().cpu().numpy() if torch.is_tensor(actions) else np.asarray(actions, float)

@@ -102,11 +102,11 @@ class Runner:
 
     def hand_over(self, policy, rows: np.ndarray | None = None) -> None:
         """Rows (default all) that policy takes over from here, as the app's Controller hands over:
-        the previous action and the history forgotten (TumblerEnv.forget_past).  A caller that mixes
+        the previous-action input zeroed (TumblerEnv.forget_action).  A caller that mixes
         policies per row passes policy=None and picks the actions itself."""
         if policy is not None:
             self.policy = policy
-        self.env.forget_past(rows)
+        self.env.forget_action(rows)
         self.obs = self.env.get_observations()
 
     @property
