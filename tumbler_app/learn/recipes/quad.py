@@ -19,13 +19,7 @@ ROBUST_ITERATIONS = 629
 # it (docs/decisions.md, "Handover on the mixed ground"): its starts again, on the robust ground.
 ROBUST_HANDOVER = Stage("robust-handover", 300, env=replace(ROBUST_ENV, reset_shares=(0.3, 0.4, 0.3),
                                                      handover_from=HANDOVER, bank_share=0.8), ppo=ROBUST_PPO)
-# The handover again with banked starts that keep the recorded targets, on the three bipedal files
-# the app offers, twice as many of them: a switch is decided in its first 0.3 s, a sliver of the
-# samples (docs/decisions.md, "Banked starts keep the recorded targets").  Shipped: its last iteration.
-REHANDOVER = Stage("rehandover", 300, env=replace(ROBUST_HANDOVER.env, reset_shares=(0.2, 0.6, 0.2), bank_share=1.0,
-                                                  handover_from=(*HANDOVER, "checkpoints/hind-robust.pt")),
-                   ppo=ROBUST_PPO)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER)
+ROBUST_THEN = (ROBUST_HANDOVER,)
 
 
 def default_config() -> Recipe:
