@@ -19,7 +19,13 @@ ROBUST_ITERATIONS = 629
 # it (docs/decisions.md, "Handover on the mixed ground"): its starts again, on the robust ground.
 ROBUST_HANDOVER = Stage("robust-handover", 300, env=replace(ROBUST_ENV, reset_shares=(0.3, 0.4, 0.3),
                                                      handover_from=HANDOVER, bank_share=0.8), ppo=ROBUST_PPO)
-ROBUST_THEN = (ROBUST_HANDOVER,)
+# The handover again on banks that keep the recorded targets, from the three bipedal files the app
+# offers, with twice the banked starts and the fallen share kept (docs/decisions.md, "Banked starts
+# keep the recorded targets"); not shipped yet, its resume state: checkpoints/train/quad-robust-rehandover.
+REHANDOVER = Stage("rehandover", 300, env=replace(ROBUST_HANDOVER.env, reset_shares=(0.1, 0.6, 0.3), bank_share=1.0,
+                                                  handover_from=(*HANDOVER, "checkpoints/hind-robust.pt")),
+                   ppo=ROBUST_PPO)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER)
 
 
 def default_config() -> Recipe:
