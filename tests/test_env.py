@@ -404,6 +404,39 @@ def test_a_banked_start_moves_as_the_live_switch_it_was_recorded_from(tmp_path):
         assert (gap < 1e-6) if expect_same else (gap > 1e-2), gap
 
 
+def test_a_banked_start_reads_the_history_of_the_live_switch_it_was_recorded_from(tmp_path):
+    """At a switch the estimator reads the previous policy's last frames; a banked start with the
+    recorded history reads the same four frames, bar the command (its own episode's); a bank
+    without it reads the first frame four times."""
+    from tumbler_app.sim import observations as ob
+    from tumbler_app.sim.start_bank import save_start_bank
+    quiet = dict(reset_shares=(0.0, 1.0, 0.0), pushes=False, randomize=False, noise=False)
+    source = make(mode="hind", **quiet)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        source.step(torch.from_numpy(rng.uniform(-2, 2, (16, 12))))
+    recorded = source.physics.state.copy()
+    banks = {kept: save_start_bank(tmp_path / f"{kept}.npz", recorded, np.array(["hind"] * 16), [],
+                                   history=source.history[:, :-ob.OBS_DIM].copy() if kept else None)
+             for kept in (True, False)}
+    source.forget_action()
+    live = source.history.reshape(16, ob.HISTORY_LEN, ob.OBS_DIM)
+    other = np.ones(ob.OBS_DIM, bool)
+    other[ob.COMMAND_SLOT] = False
+    for kept, bank in banks.items():
+        env = make(mode="quad", start_bank=str(bank), start_bank_share=1.0, **quiet)
+        origin = np.abs(env.physics.state[:, None, env.qadr] - recorded[None, :, env.qadr]).max(axis=2).argmin(axis=1)
+        frames = env.history.reshape(16, ob.HISTORY_LEN, ob.OBS_DIM)
+        # the present frame, from the same state (its IMU slots differ: MuJoCo's sensors after a step
+        # read the state before its last substep, a reset's read the state itself)
+        np.testing.assert_allclose(frames[:, -1, 9:], live[origin, -1, 9:], atol=1e-5)
+        np.testing.assert_array_equal(frames[:, :, ob.COMMAND_SLOT], np.repeat(env.obs[:, None, ob.COMMAND_SLOT], 4, 1))
+        same_older = np.abs(frames[:, :-1, other] - live[origin, :-1][:, :, other]).max()
+        assert (same_older < 1e-5) if kept else (same_older > 0.1), same_older
+        if not kept:
+            np.testing.assert_array_equal(frames, np.repeat(frames[:, -1:], 4, 1))
+
+
 def test_start_bank_refuses_bad_files_and_modes(tmp_path):
     from tumbler_app.sim.start_bank import StartBankError, save_start_bank
     env = make(mode="quad")
@@ -419,6 +452,10 @@ def test_start_bank_refuses_bad_files_and_modes(tmp_path):
     with pytest.raises(StartBankError, match=r"need \(4, 3, 12\)"):
         save_start_bank(tmp_path / "t.npz", np.zeros((4, env.physics.nstate)), np.array(["hind"] * 4), [],
                         targets=np.zeros((4, 12)))
+    narrow = save_start_bank(tmp_path / "h.npz", np.zeros((4, env.physics.nstate)), np.array(["hind"] * 4), [],
+                             history=np.zeros((4, 45)))
+    with pytest.raises(StartBankError, match=r"history of shape \(4, 45\), need \(4, 135\)"):
+        make(mode="quad", start_bank=str(narrow))
     with pytest.raises(ValueError, match="quad envs only"):
         make(mode="hind", start_bank=str(wrong))
 

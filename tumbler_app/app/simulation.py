@@ -17,7 +17,7 @@ from ..sim.timing import CONTROL_DT, MAX_QVEL
 from ..sim.getup import GetUpHandover
 from ..sim.modes import COMMAND_RANGES, VIA_QUAD_S, get_mode, heading_yaw
 from ..sim.spawn import lift_over_bumps, place_on_ground
-from ..sim.observations import COMMAND_SCALE, OBS_DIM
+from ..sim.observations import COMMAND_SCALE, COMMAND_SLOT, OBS_DIM
 from .policy_guard import GuardedController
 from .scene import BalanceMarkers
 
@@ -403,7 +403,7 @@ class LiveSimulation:
         v_est = np.asarray(out.estimate_velocity, dtype=float)
         c_est = np.asarray(out.estimate_com_cop, dtype=float)
         c_est_world = rot @ c_est
-        # o_t, or a history whose newest frame comes last: the command sits at o_t[6:9], scaled
+        # o_t, or a history whose newest frame comes last: the command sits in its slot, scaled
         newest = np.asarray(out.obs, dtype=float).reshape(-1)[-OBS_DIM:]
         markers = BalanceMarkers(
             has_cop=bool(np.any(truth.feet_contact)), com=np.asarray(truth.com, float), cop=np.asarray(truth.cop, float),
@@ -413,7 +413,7 @@ class LiveSimulation:
             feet_force=np.asarray(truth.feet_force, float).copy())
         return StepReport(
             step=self.step_count, sim_time=self.sim_time, mode=self.mode, command=command,
-            controller_command=newest[6:9] / COMMAND_SCALE, action=np.asarray(out.action, float).copy(),
+            controller_command=newest[COMMAND_SLOT] / COMMAND_SCALE, action=np.asarray(out.action, float).copy(),
             joint_pos=joint_pos, body_pos=poses[0], body_quat=poses[1], feet_pos=np.asarray(truth.feet_pos, float),
             feet_force=np.asarray(truth.feet_force, float), velocity_estimate=v_est, velocity_true=np.asarray(truth.body_velocity, float),
             com_cop_estimate=c_est, com_cop_true=np.asarray(truth.com_cop_base, float),

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 from ..sim.env import CONTROL_DT
+from ..sim.observations import OBS_DIM
 from ..sim.start_bank import save_start_bank
 from .checkpoint import load_policy
 
@@ -22,15 +23,15 @@ WALK_S = (1.5, 8.0)          # keep states from 1.5 s (risen) to 8 s
 COMMANDS = ((-0.3, 0.5), (-0.2, 0.2), (-0.4, 0.4))   # vx, vy (m/s), yaw rate (rad/s)
 
 
-def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """The kept states (k, nstate) and the joint targets acting in them (k, 3, 12), less each
-    robot's joint offsets."""
+def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kept states (k, nstate), the joint targets acting in them (k, 3, 12), less each
+    robot's joint offsets, and the history frames before each state's own (k, 3 * OBS_DIM)."""
     mode = policy.meta["mode"]
     env = eval_env(mode, agents, seed=seed, seconds=WALK_S[1], threads=threads)
     rng = np.random.default_rng(seed)
     run = Runner(env, policy)
     track = PostureTracker(mode, agents)
-    kept, targets = [], []
+    kept, targets, history = [], [], []
     every = int(round(SNAPSHOT_S / CONTROL_DT))
     for t in range(int(WALK_S[1] / CONTROL_DT)):
         if t % int(2.0 / CONTROL_DT) == 0:
@@ -43,24 +44,26 @@ def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> t
             good = ~track.failed & track.standing(q)
             kept.append(env.physics.state[good].copy())
             targets.append(env.targets[good] - env.dr.joint_offset[good, None, :])
+            history.append(env.history[good, :-OBS_DIM].copy())
     env.close()
-    return np.concatenate(kept), np.concatenate(targets)
+    return np.concatenate(kept), np.concatenate(targets), np.concatenate(history)
 
 
 def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed: int = 1000,
                          threads: int = 2) -> dict:
     """Record the bank of every bipedal policy in policy_paths into path; a summary dict."""
-    recorded, recorded_targets, modes = [], [], []
+    recorded, recorded_targets, recorded_history, modes = [], [], [], []
     for source in policy_paths:
         policy = load_policy(source)
         mode = policy.meta["mode"]
         if mode == "quad":
             raise ValueError(f"{source}: a quad policy; the handover bank records the hind and front policies")
-        got, got_targets = record_walking_states(policy, agents, seed, threads)
+        got, got_targets, got_history = record_walking_states(policy, agents, seed, threads)
         if len(got) == 0:
             raise ValueError(f"{source}: the {mode} policy never stood, so it leaves no handover states")
         recorded.append(got)
         recorded_targets.append(got_targets)
+        recorded_history.append(got_history)
         modes.append(mode)
     picks = balance_by_mode([len(r) for r in recorded], modes, np.random.default_rng(seed))
     counts = {}
@@ -68,7 +71,8 @@ def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed
         counts[mode] = counts.get(mode, 0) + len(pick)
     save_start_bank(path, np.concatenate([r[p] for r, p in zip(recorded, picks)]),
                     np.repeat(modes, [len(p) for p in picks]), [str(p) for p in policy_paths],
-                    targets=np.concatenate([t[p] for t, p in zip(recorded_targets, picks)]))
+                    targets=np.concatenate([t[p] for t, p in zip(recorded_targets, picks)]),
+                    history=np.concatenate([h[p] for h, p in zip(recorded_history, picks)]))
     return {"path": str(path), "states": counts}
 
 

@@ -128,7 +128,8 @@ class TumblerEnv:
         self.index = RobotIndex.of(self.model)
         from .stepper import BatchedPhysics
         self.physics = BatchedPhysics(self.model, n, SUBSTEPS, cfg.threads)
-        self.start_bank = load_start_bank(cfg.start_bank, self.physics.nstate) if cfg.start_bank else None
+        self.start_bank = (load_start_bank(cfg.start_bank, self.physics.nstate, ob.HISTORY_DIM - ob.OBS_DIM)
+                           if cfg.start_bank else None)
         ranges = None
         if cfg.randomize:
             ranges = RANGES[cfg.randomization]
@@ -167,6 +168,8 @@ class TumblerEnv:
         self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
         self.clean_obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
         self.history = np.zeros((n, ob.HISTORY_DIM), dtype=np.float32)
+        self.start_history = np.zeros((n, ob.HISTORY_DIM - ob.OBS_DIM), dtype=np.float32)  # a banked start's older frames
+        self.carry_history = np.zeros(n, dtype=bool)  # rows whose fresh history begins with start_history
         self.privileged = np.zeros((n, PRIVILEGED_DIM), dtype=np.float32)
         self.estimator_target = np.zeros((n, ob.ESTIMATE_DIM), dtype=np.float32)
         self.unstable_resets = 0
@@ -397,6 +400,11 @@ class TumblerEnv:
         ob.push_history(self.history, self.obs)
         if fresh.any():
             ob.fill_history(self.history, self.obs, fresh)
+            carried = fresh & self.carry_history
+            if carried.any():       # the recorded policy's frames, under this episode's command as at a switch
+                older = self.start_history[carried].reshape(-1, ob.HISTORY_LEN - 1, ob.OBS_DIM)
+                older[:, :, ob.COMMAND_SLOT] = self.obs[carried, None, ob.COMMAND_SLOT]
+                self.history[carried, :-ob.OBS_DIM] = older.reshape(len(older), -1)
         self.estimator_target[:, :3] = q["v_local"]
         self.estimator_target[:, 3:] = q["c_base"]
         p = self.privileged
@@ -432,11 +440,11 @@ class TumblerEnv:
         banked = np.zeros(len(own), bool)
         if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
             banked = self.rng.random(len(own)) < cfg.start_bank_share
-        bank_targets = None
+        pick = None
         if banked.any():
             xy, _ = self.starts.spawn_xy_yaw(own[banked])
-            own_states[banked], bank_targets = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy,
-                                                                self.ground, self.base_qpos)
+            own_states[banked], pick = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy,
+                                                        self.ground, self.base_qpos)
         states[kind == 1] = own_states
         states[kind == 2] = self.starts.fallen(fallen)
         self.physics.state[rows] = states
@@ -451,8 +459,13 @@ class TumblerEnv:
         self.actions[rows] = 0.0
         self.prev_actions[rows] = 0.0
         self.targets[rows] = self.q_default
-        if bank_targets is not None:        # the recorded policy's targets act through the latency, as at a switch
-            self.targets[own[banked]] = bank_targets + self.dr.joint_offset[own[banked], None, :]
+        self.carry_history[rows] = False
+        if pick is not None:
+            if self.start_bank.targets is not None:  # the recorded policy's targets act through the latency, as at a switch
+                self.targets[own[banked]] = self.start_bank.targets[pick] + self.dr.joint_offset[own[banked], None, :]
+            if self.start_bank.history is not None:  # and the estimator reads its last frames
+                self.start_history[own[banked]] = self.start_bank.history[pick]
+                self.carry_history[own[banked]] = True
         self.air_time[rows] = 0.0
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0

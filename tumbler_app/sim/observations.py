@@ -16,6 +16,7 @@ ESTIMATE_DIM = 6           # body velocity (3, m/s, base frame) + CoM-CoP vector
 ANG_VEL_SCALE = 0.25
 DOF_VEL_SCALE = 0.05
 COMMAND_SCALE = np.array([2.0, 2.0, 0.25])
+COMMAND_SLOT = slice(6, 9)    # where o_t holds the command
 ACTION_SLOT = slice(33, 45)   # where o_t holds the previous action
 ACTION_SCALE = 0.25        # joint target = default + 0.25 * action (authors)
 # |action| <= 10: targets within 2.5 rad of the default pose.  With 4 (1 rad) the rear thighs of
@@ -56,7 +57,7 @@ def build_observation(ang_vel: np.ndarray, gravity_b: np.ndarray, command: np.nd
         out = np.empty(ang_vel.shape[:-1] + (OBS_DIM,), dtype=np.float32)
     out[..., 0:3] = ang_vel * ANG_VEL_SCALE
     out[..., 3:6] = gravity_b
-    out[..., 6:9] = command * COMMAND_SCALE
+    out[..., COMMAND_SLOT] = command * COMMAND_SCALE
     out[..., 9:21] = q - q_default
     out[..., 21:33] = qdot * DOF_VEL_SCALE
     out[..., ACTION_SLOT] = prev_action

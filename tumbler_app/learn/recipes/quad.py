@@ -25,7 +25,14 @@ ROBUST_HANDOVER = Stage("robust-handover", 300, env=replace(ROBUST_ENV, reset_sh
 REHANDOVER = Stage("rehandover", 300, env=replace(ROBUST_HANDOVER.env, reset_shares=(0.1, 0.6, 0.3), bank_share=1.0,
                                                   handover_from=(*HANDOVER, "checkpoints/hind-robust.pt")),
                    ppo=ROBUST_PPO)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER)
+# The handover stage's starts and shares on banks with targets, with late falls keeping the level so
+# the curriculum climbs (docs/decisions.md, "Late falls keep the curriculum level"); from the kept
+# robust-handover state that made quad.pt, not from rehandover, whose tracking drifted.  Not shipped yet.
+TERRAIN = Stage("terrain", 700, init="checkpoints/train/quad-robust-handover/model_300.pt",
+                env=replace(REHANDOVER.env, reset_shares=ROBUST_HANDOVER.env.reset_shares,
+                            bank_share=ROBUST_HANDOVER.env.bank_share, curriculum_keep_after=0.5),
+                ppo=ROBUST_PPO)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN)
 
 
 def default_config() -> Recipe:
