@@ -510,8 +510,11 @@ def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_
     run_dir = tmp_path / "handover"
     bank_file = run_dir / train.HANDOVER_BANK
     with np.load(bank_file, allow_pickle=False) as recorded:
-        states, modes = recorded["states"], recorded["modes"]
+        states, modes, history = recorded["states"], recorded["modes"], recorded["history"]
     assert len(states) > 100 and set(modes) == {"front"}
+    frames = history.reshape(len(states), 3, 45)       # the three frames before each state's own
+    assert (frames[:, :, 3] > 0.4).all()               # their gravity: already nose down on the front legs
+    assert (np.abs(frames[:, :, 33:45]).max(axis=2) > 0).all()   # with the front policy's actions in them
     env_quat = states[:, 4:8]                          # FULLPHYSICS: time, then the base qpos
     from tumbler_app.sim.observations import quat_to_rot
     nose = quat_to_rot(env_quat)[:, 2, 0]              # world-z of the body x axis
