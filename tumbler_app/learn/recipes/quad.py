@@ -27,11 +27,13 @@ REHANDOVER = Stage("rehandover", 300, env=replace(ROBUST_HANDOVER.env, reset_sha
                    ppo=ROBUST_PPO)
 # The handover stage's starts and shares on banks with targets, with late falls keeping the level so
 # the curriculum climbs (docs/decisions.md, "Late falls keep the curriculum level"); from the kept
-# robust-handover state that made quad.pt, not from rehandover, whose tracking drifted.  Not shipped yet.
+# robust-handover state that made quad.pt, in fp32 as that state was made: fine-tuned in bf16 its
+# forward tracking drifted (docs/decisions.md, "... fine-tunes in fp32").  Not shipped yet; its
+# resume state: checkpoints/train/quad-robust-terrain.
 TERRAIN = Stage("terrain", 700, init="checkpoints/train/quad-robust-handover/model_300.pt",
                 env=replace(REHANDOVER.env, reset_shares=ROBUST_HANDOVER.env.reset_shares,
                             bank_share=ROBUST_HANDOVER.env.bank_share, curriculum_keep_after=0.5),
-                ppo=ROBUST_PPO)
+                ppo=replace(ROBUST_PPO, precision="fp32"))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN)
 
 
