@@ -1,7 +1,8 @@
 """Quadruped recipes: `quad` from scratch (walking, then coming down from every bipedal tilt,
 then taking over mid-stride from recorded hind and front policies), `quad-robust` from the kept
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
-with the handover starts again, on the mixed ground."""
+with the handover starts again, on the mixed ground (quad.pt); quad-robust then holds two stages
+not shipped yet, each from robust-handover's weights: rehandover and terrain."""
 from __future__ import annotations
 
 from dataclasses import replace
