@@ -169,6 +169,18 @@ def test_wide_randomisation_writes_joint_parameters_into_each_model():
     assert all(m.dof_damping[dofs[0]] == env.model.dof_damping[dofs[0]] for m in narrow.physics.models)
 
 
+def test_wide_undamped_keeps_the_model_damping_in_about_a_quarter_of_the_envs():
+    env = TumblerEnv(EnvConfig(mode="quad", num_envs=400, threads=1, seed=2, randomization="wide-undamped"))
+    dof = env.dr.dofs[0]
+    added = np.array([m.dof_damping[dof] for m in env.physics.models]) - env.model.dof_damping[dof]
+    undamped = added == 0.0
+    assert 0.18 < undamped.mean() < 0.32
+    assert added[~undamped].min() > 0 and added.max() <= 1.0 and np.ptp(added[~undamped]) > 0.8
+    # the rest of the wide draw is untouched: friction loss still spans its range in undamped envs
+    friction = np.array([m.dof_frictionloss[dof] for m in env.physics.models])
+    assert np.ptp(friction[undamped]) > 0.2
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

@@ -49,7 +49,7 @@ class EnvConfig:
     threads: int = 2
     ablation: str = "none"                 # none | no-r3 | no-r5 (reward groups dropped)
     randomize: bool = True
-    randomization: str = "narrow"          # narrow | wide (sim/randomization.py RANGES)
+    randomization: str = "narrow"          # a key of sim/randomization.py RANGES
     noise: bool = True
     pushes: bool = True
     push_interval_s: float = 8.0           # each interval x U(0.75, 1.25) ...

@@ -12,10 +12,11 @@ latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
   joint damping U(0, 1.0) Nms/rad, friction loss U(0, 0.3) Nm, armature x U(1.0, 1.5): Playground's
   Go1 randomize (frictionloss, armature), widened to cover other published Go1 models;
   motor strength U(0.8, 1.2): Walk These Ways; latency 0-20 ms: the Go1 loop's ~12 ms plus margin.
+WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -38,6 +39,7 @@ class RandomizationRanges:
     joint_damping: tuple = (0.0, 0.0)  # Nms/rad, added to the model's
     joint_frictionloss: tuple = (0.0, 0.0)   # Nm
     armature_scale: tuple = (1.0, 1.0)
+    undamped_share: float = 0.0        # envs that keep the model's own joint damping
 
 
 NARROW = RandomizationRanges()
@@ -45,7 +47,10 @@ WIDE = RandomizationRanges(friction=(0.2, 1.25), trunk_mass_kg=(-1.0, 3.0), payl
                            link_mass_scale=(0.8, 1.2), motor_strength=(0.8, 1.2), kp_factor=(0.8, 1.2),
                            kd_factor=(0.5, 2.0), latency_substeps=(0, 4), joint_damping=(0.0, 1.0),
                            joint_frictionloss=(0.0, 0.3), armature_scale=(1.0, 1.5))
-RANGES = {"narrow": NARROW, "wide": WIDE}
+# the suites' and the app's robot has no added damping, and the quad's come-down from the front
+# stance leaned on the damping it trained with (docs/decisions.md, "... fine-tunes in fp32")
+WIDE_UNDAMPED = replace(WIDE, undamped_share=0.25)
+RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED}
 TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 
@@ -108,6 +113,8 @@ class DomainRandomization:
         if r.joint_damping != (0.0, 0.0) or r.joint_frictionloss != (0.0, 0.0) or r.armature_scale != (1.0, 1.0):
             # drawn only when asked for, so the narrow ranges keep their random stream
             self.joint_damping[rows] = u(*r.joint_damping, k)
+            if r.undamped_share > 0:
+                self.joint_damping[rows[self.rng.random(k) < r.undamped_share]] = 0.0
             self.joint_frictionloss[rows] = u(*r.joint_frictionloss, k)
             self.armature_scale[rows] = u(*r.armature_scale, k)
         for j, i in enumerate(rows):
