@@ -1,8 +1,9 @@
 """Quadruped recipes: `quad` from scratch (walking, then coming down from every bipedal tilt,
 then taking over mid-stride from recorded hind and front policies), `quad-robust` from the kept
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
-with the handover starts again, on the mixed ground (quad.pt); quad-robust then holds three stages
-not shipped yet: rehandover and terrain, each from robust-handover's weights, and all-levels from terrain's."""
+with the handover starts again, on the mixed ground; quad-robust then runs
+rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
+terrain's, which made quad.pt."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -38,8 +39,10 @@ TERRAIN = Stage("terrain", 700, init="checkpoints/train/quad-robust-handover/mod
 # The terrain stage's curriculum climbed half a level per 100 iterations, far below the paper's
 # slope20 and uneven8: here envs start on every level, episodes are 10 s (twice the level moves per
 # sample), and a quarter of the envs train without added joint damping, as the suites' robot runs.
-# From the terrain stage's model_200 (its best check); not shipped yet.
-ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/quad-robust-terrain/model_200.pt",
+# From the terrain stage's model_200 (its best check).  quad.pt is this stage at 368; its resume
+# state, checkpoints/train/quad-robust-all-levels, has run on to 630.
+ALL_LEVELS_ITERATIONS = 368
+ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/quad-robust-terrain/model_200.pt",
                    env=replace(TERRAIN.env, randomization="wide-undamped", curriculum_init_level=9, episode_s=10.0),
                    ppo=TERRAIN.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS)
