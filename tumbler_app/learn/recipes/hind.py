@@ -1,6 +1,6 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, from the kept resume state of the flat-ground hind
+`hind-robust`: the robust and rear-up stages (then all-levels, not shipped), from the kept resume state of the flat-ground hind
 policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
 recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -24,7 +24,12 @@ ROBUST_ITERATIONS = 1219
 REARUP_ENV = replace(ROBUST_ENV, reset_shares=(0.6, 0.25, 0.15), episode_s=10.0, curriculum_init_level=4)
 # the shipped hind-robust.pt is this stage at 599 (checkpoints/train/hind-robust-rearup has run on since)
 REARUP_ITERATIONS = 599
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO),)
+# The rear-up stage's curriculum sat at levels 4.3-5.0 for 1300 iterations; as the quad's
+# all-levels stage (recipes/quad.py), envs start on every level, in fp32, from the rear-up state at
+# 913, its last save before `precision auto` turned to bf16.  Not shipped; in progress.
+ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/hind-robust-rearup/model_913.pt",
+                   env=replace(REARUP_ENV, curriculum_init_level=9), ppo=replace(ROBUST_PPO, precision="fp32"))
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS)
 
 
 def default_config() -> Recipe:
