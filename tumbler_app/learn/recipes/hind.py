@@ -1,8 +1,9 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages (then all-levels, not shipped), from the kept resume
-state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
-recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
+state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
+shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change what
+this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
