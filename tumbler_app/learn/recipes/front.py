@@ -1,5 +1,5 @@
 """Front-leg recipes, laid out as the hind ones (hind.py): `front` from scratch, `front-robust`
-from the kept resume state of the flat-ground front policy, then all-levels (not shipped)."""
+from the kept resume state of the flat-ground front policy, then all-levels, which made front.pt."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -10,13 +10,15 @@ from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 STANDUP_ENV = dict(reset_shares=(0.7, 0.3, 0.0), episode_s=6.0)
 ROBUST_ENV = EnvStage(**ROBUST_GROUND, reset_shares=(0.5, 0.5, 0.0))
 ROBUST_PPO = FINETUNE_PPO
-# the shipped front.pt is this stage at 2165, with late falls keeping the level from 1987 on (its
-# card's command; checkpoints/train/front-robust has run on since)
+# the front.pt before all-levels was this stage at 2165, with late falls keeping the level from
+# 1987 on (docs/decisions.md; checkpoints/train/front-robust has run on since)
 ROBUST_ITERATIONS = 2165
 # As quad-robust's all-levels stage: envs start on every curriculum level and episodes are 10 s,
-# twice the level moves per sample; from the robust state that made front.pt, kept beside the
-# robust stage's resume state.
-ALL_LEVELS = Stage("all-levels", 600, init="checkpoints/train/front-robust/model_2165.pt",
+# twice the level moves per sample; from the robust state at 2165 (the earlier front.pt), kept
+# beside the robust stage's resume state.  front.pt is this stage at 338; its resume state,
+# checkpoints/train/front-robust-all-levels, has run on to 483.
+ALL_LEVELS_ITERATIONS = 338
+ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/front-robust/model_2165.pt",
                    env=replace(ROBUST_ENV, curriculum_init_level=9, curriculum_keep_after=0.5, episode_s=10.0),
                    ppo=ROBUST_PPO)
 ROBUST_THEN = (ALL_LEVELS,)
