@@ -11,6 +11,8 @@ import ast
 import dataclasses
 from dataclasses import dataclass, field, fields, replace
 
+from ...robot.terrain import MIXED
+
 
 @dataclass(frozen=True)
 class EnvStage:
@@ -74,6 +76,10 @@ class Recipe:
 # the robust stages' ground: the mixed tiles with their curriculum, wide randomisation, and a
 # kick of up to 1 m/s every 5-15 s (legged_gym and the authors push every 15 s)
 ROBUST_GROUND = dict(terrain="mixed", randomization="wide", push_interval_range=(5.0, 15.0), curriculum_init_level=3)
+# the all-levels stages: envs start on every curriculum level, as legged_gym's max_init_terrain_level
+# allows, and 10 s episodes give twice the level moves per sample (docs/decisions.md, "The quad on
+# every curriculum level")
+ALL_LEVELS_START = dict(curriculum_init_level=MIXED.levels - 1, episode_s=10.0)
 # a fine-tune starts PPO low (docs/decisions.md, "Fine-tune learning rate"), with the mirror loss
 FINETUNE_PPO = PPOStage(learning_rate=1e-4, mirror=0.1)
 

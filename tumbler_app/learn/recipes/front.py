@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
+from . import ALL_LEVELS_START, FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 
 # the stand-up is practised more often with short episodes (docs/decisions.md, front-ft1)
 STANDUP_ENV = dict(reset_shares=(0.7, 0.3, 0.0), episode_s=6.0)
@@ -19,7 +19,7 @@ ROBUST_ITERATIONS = 2165
 # checkpoints/train/front-robust-all-levels, has run on to 483.
 ALL_LEVELS_ITERATIONS = 338
 ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/front-robust/model_2165.pt",
-                   env=replace(ROBUST_ENV, curriculum_init_level=9, curriculum_keep_after=0.5, episode_s=10.0),
+                   env=replace(ROBUST_ENV, **ALL_LEVELS_START, curriculum_keep_after=0.5),
                    ppo=ROBUST_PPO)
 ROBUST_THEN = (ALL_LEVELS,)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from . import FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
+from . import ALL_LEVELS_START, FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 
 # Getting up and standing are practised every episode: a share of the starts are fallen poses,
 # with the righting shaping (rewards.roll_potential) and the mirror loss that taught hind.pt to
@@ -29,7 +29,7 @@ REARUP_ITERATIONS = 599
 # all-levels stage (recipes/quad.py), envs start on every level, in fp32, from the rear-up state at
 # 913, its last save before `precision auto` turned to bf16.  Not shipped; in progress.
 ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/hind-robust-rearup/model_913.pt",
-                   env=replace(REARUP_ENV, curriculum_init_level=9), ppo=replace(ROBUST_PPO, precision="fp32"))
+                   env=replace(REARUP_ENV, **ALL_LEVELS_START), ppo=replace(ROBUST_PPO, precision="fp32"))
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS)
 
 

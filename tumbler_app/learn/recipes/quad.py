@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from . import ROBUST_GROUND, EnvStage, PPOStage, Recipe, Stage
+from . import ALL_LEVELS_START, ROBUST_GROUND, EnvStage, PPOStage, Recipe, Stage
 
 HANDOVER = ("checkpoints/front.pt", "checkpoints/hind.pt")
 COMEDOWN_ENV = dict(reset_shares=(0.5, 0.4, 0.1), biped_tilt=(0.8, 1.0))
@@ -43,7 +43,7 @@ TERRAIN = Stage("terrain", 700, init="checkpoints/train/quad-robust-handover/mod
 # state, checkpoints/train/quad-robust-all-levels, has run on to 630.
 ALL_LEVELS_ITERATIONS = 368
 ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/quad-robust-terrain/model_200.pt",
-                   env=replace(TERRAIN.env, randomization="wide-undamped", curriculum_init_level=9, episode_s=10.0),
+                   env=replace(TERRAIN.env, **ALL_LEVELS_START, randomization="wide-undamped"),
                    ppo=TERRAIN.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS)
 
