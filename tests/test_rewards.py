@@ -12,7 +12,7 @@ def inputs(b=2, **kw):
                 base_height=np.full(b, 0.55), target_height=0.55, feet_force=np.zeros((b, 4)),
                 feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
                 air_time=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
-                collisions=np.zeros(b), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
+                collisions=np.zeros(b), shin_clearance=np.full((b, 4), 0.1), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
                 gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b))
     base.update(kw)
     return R.RewardInputs(**base)
@@ -56,6 +56,11 @@ def test_quad_has_no_lifting_terms_and_ablations_drop_groups():
         assert set(R.GROUPS["r1"]) <= set(t)
     with pytest.raises(ValueError):
         R.scales_for("hind", "no-r9")
+    # the shin penalty is opt-in, a penalty, and refuses a negative weight
+    assert "shin_clearance" not in R.scales_for("hind")
+    assert R.scales_for("hind", shin_weight=2.0)["shin_clearance"] == -2.0
+    with pytest.raises(ValueError, match="shin"):
+        R.scales_for("hind", shin_weight=-1.0)
     assert set(R.TERMS) == {t for g in R.GROUPS.values() for t in g}
 
 
@@ -141,6 +146,9 @@ TERM_CASES = [
     ("single_support", dict(command=np.array([[0.0, 0, 0.5], [0.5, 0, 0]]), up_cos=np.array([1.0, 0.5]),
                             feet_contact=np.array([[False, False, False, True], [False, False, True, False]])),
      [0.0, 0.0]),
+    # (1 - c / 3 cm)^2 per shin below 3 cm: touching (c <= 0) is 1, a third of the way 4/9
+    ("shin_clearance", dict(shin_clearance=np.array([[0.1, 0.1, 0.0, 0.02], [-0.01, 0.03, 0.05, 0.1]])),
+     [1.0 + 1.0 / 9.0, 1.0]),
     ("vhip_angle", dict(theta=np.array([0.3, -0.2])), [0.09, 0.04]),
     # sin^2(theta) / max(L, 0.05)^2
     ("vhip_acceleration", dict(theta=np.array([np.pi / 6, np.pi / 2]), pendulum_length=np.array([0.5, 0.01])),

@@ -78,6 +78,28 @@ def test_knee_contact_is_detected(model):
     assert not contacts[0]        # the trunk does not
 
 
+def test_shin_clearance_is_the_calf_capsules_distance_to_the_floor(model):
+    """On a plane the measured clearance of each calf is MuJoCo's own capsule-to-floor distance,
+    whatever the leg pose and height (shins pointing down, as a standing leg's do)."""
+    from tumbler_app.sim.measure import shin_clearance, shin_points
+    d = mujoco.MjData(model)
+    L = SensorLayout.of(model)
+    fractions, radius = shin_points(model)
+    ground = GroundHeight(parse_terrain("plane"), model)
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    calves = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, c) for c in names.CALVES]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        d.qpos[2] = rng.uniform(0.2, 0.35)
+        d.qpos[7:] = np.array(names.DEFAULT_POSE) + rng.uniform(-0.3, 0.3, 12)
+        mujoco.mj_forward(model, d)
+        sd = d.sensordata[None]
+        got = shin_clearance(sd[:, L["knees_pos"]].reshape(-1, 4, 3), sd[:, L["feet_pos"]].reshape(-1, 4, 3),
+                             ground, fractions, radius)[0]
+        want = [mujoco.mj_geomDistance(model, d, g, floor, 1.0, None) for g in calves]
+        np.testing.assert_allclose(got, want, atol=1e-9)
+
+
 @pytest.mark.parametrize("terrain", ["plane", "slope", "slope10", "uneven4", "uneven8", "rough4", "hills", "soft",
                                      "mixed"])
 def test_terrains_compile_and_ground_height_matches(terrain):

@@ -18,6 +18,8 @@ from .sim.modes import STAND_COS
 # (docs/decisions.md, "Making bipedal stepping pay").
 TRACKING_SIGMA = {"quad": 0.25, "hind": 0.1, "front": 0.1}
 AIR_TIME_TARGET = {"quad": 0.25, "hind": 0.3, "front": 0.3}
+# a shin closer than this to the ground is penalised (it is 3.8 cm on a vertical shin over flat ground)
+SHIN_CLEARANCE_M = 0.03
 
 
 @dataclass
@@ -40,6 +42,7 @@ class RewardInputs:
     air_time: np.ndarray       # (B, 4) seconds in the air before this step's touchdown
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
+    shin_clearance: np.ndarray  # (B, 4) least height of each calf capsule above the ground (m)
     theta: np.ndarray          # (B,) VHIP angle (eq. 10)
     pendulum_length: np.ndarray  # (B,) |CoM - CoP|
     handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)
@@ -66,6 +69,13 @@ def tracking_ang_vel(s):
 # r2: collision avoidance ------------------------------------------------------------------
 def collision(s):
     return s.collisions.astype(float)
+
+
+def shin_clearance(s):
+    """Squared hinge on each shin's nearness to the ground: a blind robot cannot see the bump
+    beside a planted foot, so it pays to keep its shins high (docs/decisions.md, "Shin clearance")."""
+    near = np.clip(1.0 - s.shin_clearance / SHIN_CLEARANCE_M, 0.0, 1.0)
+    return (near ** 2).sum(axis=1)
 
 
 # r3: smoothness -----------------------------------------------------------------------------
@@ -166,13 +176,13 @@ def righting(s):
 SHAPING = ("righting",)
 
 TERMS = {f.__name__: f for f in (
-    tracking_lin_vel, tracking_ang_vel, collision, lin_vel_up, ang_vel_tilt, action_rate, joint_deviation,
+    tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, lin_vel_up, ang_vel_tilt, action_rate, joint_deviation,
     orientation, lifted_foot_force, feet_air_time, base_height, standing_tall, single_support,
     vhip_angle, vhip_acceleration, cart_table_handle, righting)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
-    "r2": ("collision",),
+    "r2": ("collision", "shin_clearance"),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
     "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "standing_tall", "single_support",
            "righting"),
@@ -204,15 +214,18 @@ _QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "s
 SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 
-def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0) -> dict:
+def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, shin_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping added at righting_weight (opt-in, so the tables stay the ones the model
-    cards' commands without --righting reproduce)."""
+    righting shaping and the shin-clearance penalty added at their weights (opt-in, so the tables
+    stay the ones the recipes' earlier stages trained with)."""
     table = dict(SCALES[mode])
-    if righting_weight < 0:
-        raise ValueError(f"righting weight must be >= 0, got {righting_weight}")
+    for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight)):
+        if weight < 0:
+            raise ValueError(f"{name} weight must be >= 0, got {weight}")
     if righting_weight > 0:
         table["righting"] = righting_weight
+    if shin_weight > 0:
+        table["shin_clearance"] = -shin_weight
     if ablation in ("no-r3", "no-r5"):
         for term in GROUPS[ablation[3:]]:
             table.pop(term, None)

@@ -39,6 +39,9 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
         s.intprm[0] = 1   # data = found
         s.intprm[1] = 0   # reduce = none
         s.intprm[2] = 1   # num = 1 slot
+    # Knee positions (calf body origins): with the feet they place each shin over the ground.
+    for calf in names.CALVES:
+        add(name=f"{calf}_knee", type=S.mjSENS_FRAMEPOS, objtype=O.mjOBJ_XBODY, objname=calf)
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,8 @@ class SensorLayout:
         out["feet_force"] = slice(forces[0].start, forces[-1].stop)
         bodies = [out[f"{b}_ground"] for b in (names.TRUNK, *names.HIPS, *names.THIGHS, *names.CALVES)]
         out["ground_contacts"] = slice(bodies[0].start, bodies[-1].stop)
+        knees = [out[f"{c}_knee"] for c in names.CALVES]
+        out["knees_pos"] = slice(knees[0].start, knees[-1].stop)
         return cls(out)
 
 

@@ -26,7 +26,7 @@ from .modes import COMMAND_RANGES, STAND_COS, get_mode, heading_yaw, up_alignmen
 from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .starts import StartStates
-from .measure import balance_state
+from .measure import balance_state, shin_clearance, shin_points
 from .start_bank import draw_bank_states, load_start_bank
 from .timing import CONTROL_DT, MAX_QVEL, SUBSTEPS
 
@@ -72,6 +72,7 @@ class EnvConfig:
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
     righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
+    shin_clearance: float = 0.0            # weight of the shin-clearance penalty (rewards.shin_clearance); 0: off
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
@@ -100,7 +101,7 @@ class EnvConfig:
             raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
         if not 0.0 <= self.start_bank_share <= 1.0:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
-        scales_for(self.mode, self.ablation, self.righting)
+        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance)
 
 
 class TumblerEnv:
@@ -125,6 +126,7 @@ class TumblerEnv:
         self.ground = GroundHeight(terrain, self.model)
         self.terrain = terrain
         self.layout = SensorLayout.of(self.model)
+        self.shin_fractions, self.shin_radius = shin_points(self.model)
         self.index = RobotIndex.of(self.model)
         from .stepper import BatchedPhysics
         self.physics = BatchedPhysics(self.model, n, SUBSTEPS, cfg.threads)
@@ -142,7 +144,7 @@ class TumblerEnv:
         self._fell = np.zeros(n, bool)
         self._progress = np.zeros(n)          # the share of its episode a row had run when it ended
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
-        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting)
+        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance)
         self.q_default = np.array(names.DEFAULT_POSE)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))
         self._episode_length = np.zeros(n, dtype=np.int64)
@@ -340,6 +342,8 @@ class TumblerEnv:
             up_world=rot @ np.asarray(self.mode.up_axis),
             base_height=base_pos[:, 2] - self.ground(base_pos[:, 0], base_pos[:, 1]),
             feet_height=feet_pos[:, :, 2] - self.ground(feet_pos[:, :, 0], feet_pos[:, :, 1]),
+            shin_clearance=shin_clearance(sd[:, L["knees_pos"]].reshape(-1, 4, 3), feet_pos, self.ground,
+                                          self.shin_fractions, self.shin_radius),
             trunk_contact=contacts[:, 0] | contacts[:, 1:5].any(axis=1),
             limb_contacts=contacts[:, 5:13].sum(axis=1),
             q=st[:, self.qadr], qd=st[:, self.vadr],
@@ -381,7 +385,7 @@ class TumblerEnv:
             action=self.actions, prev_action=self.prev_actions, q_dev=q["q"] - self.q_default,
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
-            lifted=self.mode.lifted, collisions=q["limb_contacts"], theta=q["theta"],
+            lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"], theta=q["theta"],
             pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
             prev_roll_potential=self.roll_potential)
 

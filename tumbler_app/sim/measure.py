@@ -22,3 +22,23 @@ def balance_state(rot: np.ndarray, com: np.ndarray, feet_pos: np.ndarray, feet_f
     return dict(cop=cop, c_world=c_world, c_base=balance.world_to_base(c_world, rot),
                 length=np.linalg.norm(c_world, axis=1), theta=balance.vhip_angle(c_world),
                 handle=balance.cart_table_handle(c_world), feet_contact=feet_force > CONTACT_N)
+
+
+def shin_points(model) -> tuple[np.ndarray, float]:
+    """Where along a shin the ground can first meet it: fractions of the knee-to-foot segment
+    over the calf capsule's lowest 5 cm, and the capsule's radius (the same on every leg)."""
+    import mujoco
+    from ..robot import names
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.CALVES[0])
+    s = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.FEET[0])
+    radius, half = model.geom_size[g, :2]
+    lowest = -model.geom_pos[g, 2] + half            # capsule end, below the knee
+    foot = -model.site_pos[s, 2]
+    return np.linspace(lowest - 0.05, lowest, 3) / foot, float(radius)
+
+
+def shin_clearance(knees: np.ndarray, feet: np.ndarray, ground, fractions: np.ndarray, radius: float) -> np.ndarray:
+    """(B, 4) the least height of each calf capsule's surface above the ground beneath it, over
+    the points `fractions` of the way from knee (B, 4, 3) to foot (B, 4, 3)."""
+    p = knees[:, :, None, :] + fractions[None, None, :, None] * (feet - knees)[:, :, None, :]
+    return (p[..., 2] - ground(p[..., 0], p[..., 1])).min(axis=2) - radius

@@ -26,6 +26,7 @@ class EnvStage:
     handover_from: tuple | None = None
     bank_share: float | None = None
     righting: float | None = None
+    shin_clearance: float | None = None
     episode_s: float | None = None
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None

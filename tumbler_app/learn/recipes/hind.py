@@ -1,9 +1,9 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages (then all-levels, not shipped), from the kept resume
-state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
-shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change what
-this recipe starts from)."""
+`hind-robust`: the robust and rear-up stages (then all-levels and shins, not shipped), from the
+kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of
+the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
+change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -30,7 +30,12 @@ REARUP_ITERATIONS = 599
 # 913, its last save before `precision auto` turned to bf16.  Not shipped; in progress.
 ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/hind-robust-rearup/model_913.pt",
                    env=replace(REARUP_ENV, **ALL_LEVELS_START), ppo=replace(ROBUST_PPO, precision="fp32"))
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS)
+# Most falls left on bumps and inclines are a rear shin touching the ground beside a planted foot
+# (docs/decisions.md, "Shin clearance"): the all-levels stage with a penalty on shins near the
+# ground, from the all-levels state at 308.  Not shipped; in progress.
+SHINS = Stage("shins", 800, init="checkpoints/train/hind-robust-all-levels/model_308.pt",
+              env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS)
 
 
 def default_config() -> Recipe:
