@@ -36,6 +36,12 @@ def test_paper_suite_tells_a_trained_walker_from_random_weights(tmp_path):
     assert 0.4 < plane["vx_mean"] < 1.2
     assert random_plane["vx_mean"] is None or abs(random_plane["vx_mean"] - 0.8) > abs(plane["vx_mean"] - 0.8)
     assert (tmp_path / "results" / "paper_quad.png").stat().st_size > 1000
+    # the failures are accounted for: as many as the success rate says, each with the bodies that touched
+    causes = random_plane["causes"]
+    assert causes["failed"] == round((1 - random_plane["success_mean"]["200"]) * 16)
+    assert causes["failed"] == 0 or sum(causes["first_contacts"].values()) >= causes["failed"]
+    assert set(causes["first_contacts"]) <= {"trunk", *(f"{leg}_{part}" for leg in ("FL", "FR", "RL", "RR")
+                                                         for part in ("hip", "thigh", "calf"))}
 
 
 @pytest.mark.skipif(not SHIPPED_QUAD.is_file(), reason="no shipped quad policy")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..robot.names import CONTACT_BODIES
 from ..sim.env import CONTROL_DT
 from ..sim.modes import get_mode, heading_yaw
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
@@ -30,14 +31,27 @@ def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, 
         if moving:
             vx.append(np.where(track.failed, np.nan, q["v_heading"][:, 0]))
     env.close()
+    failed = track.failed_step >= 0
+    settle = int(round(settle_s / CONTROL_DT)) if mode != "quad" else 0
+    # what blocks the bar: which bodies touched first, and how many fell before the command
+    causes = {"failed": int(failed.sum()), "before_command": int((failed & (track.failed_step < settle)).sum()),
+              "first_contacts": {b: int(n) for b, n in zip(CONTACT_BODIES, track.failed_bodies[failed].sum(axis=0)) if n}}
     marks = [s for s in CHECKPOINT_STEPS if s <= steps] or [steps]
     success = {str(s): float(1.0 - ((track.failed_step >= 0) & (track.failed_step < s)).mean()) for s in marks}
     v = np.array(vx)
     with np.errstate(all="ignore"):
         vx_mean = float(np.nanmean(v)) if np.isfinite(v).any() else None
         vx_rmse = float(np.sqrt(np.nanmean((v - command) ** 2))) if np.isfinite(v).any() else None
-    return {"success": success, "vx_mean": vx_mean, "vx_rmse": vx_rmse, "vx_trace": np.nanmean(v, axis=1).tolist()
+    return {"success": success, "causes": causes, "vx_mean": vx_mean, "vx_rmse": vx_rmse, "vx_trace": np.nanmean(v, axis=1).tolist()
             if len(v) else []}
+
+
+def _sum_counts(dicts) -> dict:
+    out = {}
+    for d in dicts:
+        for k, v in d.items():
+            out[k] = out.get(k, 0) + v
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def paper_suite(policy, mode: str, checkpoint: str, agents: int = 100, steps: int = 1000, repeats: int = 10,
@@ -58,6 +72,9 @@ def paper_suite(policy, mode: str, checkpoint: str, agents: int = 100, steps: in
             "vx_mean": float(np.mean(vxm)) if vxm else None,
             "vx_rmse": float(np.mean(vxr)) if vxr else None,
             "vx_trace": runs[0]["vx_trace"],
+            "causes": {"failed": sum(x["causes"]["failed"] for x in runs),
+                       "before_command": sum(x["causes"]["before_command"] for x in runs),
+                       "first_contacts": _sum_counts(x["causes"]["first_contacts"] for x in runs)},
         }
     return out
 

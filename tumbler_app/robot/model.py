@@ -32,7 +32,7 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
     # Ground contact per body ("found" = number of contacts): trunk and hips terminate an
     # episode, thighs and calves are collisions (and failures in the paper's protocol).
     # Geoms, not bodies: a calf body also holds its foot, whose contacts are wanted.
-    for body, geom in zip((names.TRUNK, *names.HIPS, *names.THIGHS, *names.CALVES),
+    for body, geom in zip(names.CONTACT_BODIES,
                           ("trunk_box", *names.HIPS, *names.THIGHS, *names.CALVES)):
         s = add(name=f"{body}_ground", type=S.mjSENS_CONTACT, objtype=O.mjOBJ_GEOM, objname=geom,
                 reftype=O.mjOBJ_UNKNOWN)
@@ -63,7 +63,7 @@ class SensorLayout:
         out["feet_pos"] = slice(feet[0].start, feet[-1].stop)
         forces = [out[f"{f}_force"] for f in names.FEET]
         out["feet_force"] = slice(forces[0].start, forces[-1].stop)
-        bodies = [out[f"{b}_ground"] for b in (names.TRUNK, *names.HIPS, *names.THIGHS, *names.CALVES)]
+        bodies = [out[f"{b}_ground"] for b in names.CONTACT_BODIES]
         out["ground_contacts"] = slice(bodies[0].start, bodies[-1].stop)
         knees = [out[f"{c}_knee"] for c in names.CALVES]
         out["knees_pos"] = slice(knees[0].start, knees[-1].stop)

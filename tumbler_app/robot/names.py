@@ -18,3 +18,5 @@ DEFAULT_POSE = (
     0.1, 1.0, -1.5,
     -0.1, 1.0, -1.5,
 )
+# the bodies whose ground contact the model senses, in its sensor order (robot/model.py)
+CONTACT_BODIES = (TRUNK, *HIPS, *THIGHS, *CALVES)

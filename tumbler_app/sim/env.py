@@ -345,7 +345,7 @@ class TumblerEnv:
             shin_clearance=shin_clearance(sd[:, L["knees_pos"]].reshape(-1, 4, 3), feet_pos, self.ground,
                                           self.shin_fractions, self.shin_radius),
             trunk_contact=contacts[:, 0] | contacts[:, 1:5].any(axis=1),
-            limb_contacts=contacts[:, 5:13].sum(axis=1),
+            limb_contacts=contacts[:, 5:13].sum(axis=1), body_contacts=contacts,
             q=st[:, self.qadr], qd=st[:, self.vadr],
         )
 

@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from .env import CONTROL_DT, EnvConfig, TumblerEnv
+from ..robot.names import CONTACT_BODIES
 from .modes import STAND_COS, get_mode, up_alignment
 
 
@@ -38,6 +39,7 @@ class PostureTracker:
     n: int
     failed: np.ndarray = field(init=False)        # trunk, hip, thigh or calf touched the ground
     failed_step: np.ndarray = field(init=False)
+    failed_bodies: np.ndarray = field(init=False)  # (n, 13) what touched at the failure (robot/names.CONTACT_BODIES)
     stand_step: np.ndarray = field(init=False)    # first step standing in the mode (-1: never)
     lifted_up_steps: np.ndarray = field(init=False)
     steps_since_stand: np.ndarray = field(init=False)
@@ -46,6 +48,7 @@ class PostureTracker:
     def __post_init__(self):
         self.failed = np.zeros(self.n, bool)
         self.failed_step = np.full(self.n, -1)
+        self.failed_bodies = np.zeros((self.n, len(CONTACT_BODIES)), bool)
         self.stand_step = np.full(self.n, -1)
         self.lifted_up_steps = np.zeros(self.n)
         self.steps_since_stand = np.zeros(self.n)
@@ -71,6 +74,7 @@ class PostureTracker:
         if count_failures:
             new = touching & ~self.failed
             self.failed_step[new] = step
+            self.failed_bodies[new] = q["body_contacts"][new]
             self.failed |= touching
         st = self.standing(q)
         first = st & (self.stand_step < 0)
