@@ -42,7 +42,7 @@ class RewardInputs:
     air_time: np.ndarray       # (B, 4) seconds in the air before this step's touchdown
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
-    shin_clearance: np.ndarray  # (B, 4) least height of each calf capsule above the ground (m)
+    shin_clearance: np.ndarray | None  # (B, 4) least height of each calf capsule above the ground (m)
     theta: np.ndarray          # (B,) VHIP angle (eq. 10)
     pendulum_length: np.ndarray  # (B,) |CoM - CoP|
     handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)

@@ -217,7 +217,7 @@ class TumblerEnv:
         self._advance_timers()
 
         unstable = self._unstable_rows(time_before)
-        q = self._measure()
+        q = self._measure(shins="shin_clearance" in self.scales)
         terminated, timed_out = self._done_flags(q)
         terminated |= unstable
         rew, parts = total_reward(self._reward_inputs(q), self.scales, CONTROL_DT)
@@ -234,7 +234,7 @@ class TumblerEnv:
             self._fell[done_rows] = terminated[done_rows]
             self._progress[done_rows] = self._episode_length[done_rows] / self.max_episode_length
             self._reset_rows(done_rows)
-            q = self._measure()
+            q = self._measure(shins=False)
             self.roll_potential[done_rows] = roll_potential(q["gravity_body"][done_rows])
         self._write_observations(q)
         extras = {"time_outs": torch.from_numpy(timed_out & ~terminated), "log": log}
@@ -243,7 +243,7 @@ class TumblerEnv:
     def reset_all(self) -> None:
         rows = np.arange(self.num_envs)
         self._reset_rows(rows)
-        q = self._measure()
+        q = self._measure(shins=False)
         self.roll_potential[:] = roll_potential(q["gravity_body"])
         self._write_observations(q)
 
@@ -319,8 +319,9 @@ class TumblerEnv:
             self.physics.refresh_sensors(np.flatnonzero(bad))
         return bad
 
-    def _measure(self) -> dict:
-        """Everything the rewards, observations and terminations need, from state + sensors."""
+    def _measure(self, shins: bool = True) -> dict:
+        """Everything the rewards, observations and terminations need, from state + sensors; the
+        shins' clearance only where asked (a training step computes it when a reward reads it)."""
         st, sd, L = self.physics.state, self.physics.sensordata, self.layout
         rot = ob.quat_to_rot(sd[:, L["base_quat"]])
         base_pos = sd[:, L["base_pos"]]
@@ -343,7 +344,7 @@ class TumblerEnv:
             base_height=base_pos[:, 2] - self.ground(base_pos[:, 0], base_pos[:, 1]),
             feet_height=feet_pos[:, :, 2] - self.ground(feet_pos[:, :, 0], feet_pos[:, :, 1]),
             shin_clearance=shin_clearance(sd[:, L["knees_pos"]].reshape(-1, 4, 3), feet_pos, self.ground,
-                                          self.shin_fractions, self.shin_radius),
+                                          self.shin_fractions, self.shin_radius) if shins else None,
             trunk_contact=contacts[:, 0] | contacts[:, 1:5].any(axis=1),
             limb_contacts=contacts[:, 5:13].sum(axis=1), body_contacts=contacts,
             q=st[:, self.qadr], qd=st[:, self.vadr],
@@ -385,8 +386,8 @@ class TumblerEnv:
             action=self.actions, prev_action=self.prev_actions, q_dev=q["q"] - self.q_default,
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
-            lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"], theta=q["theta"],
-            pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
+            lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
+            theta=q["theta"], pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
             prev_roll_potential=self.roll_potential)
 
     def _write_observations(self, q: dict) -> None:

@@ -3,9 +3,11 @@ sensors) and the deployment side's truth (one MjData, from contacts) both hand t
 here, so the estimator is trained against and judged against the same numbers."""
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from .. import balance
+from ..robot import names
 
 CONTACT_N = 1.0           # a foot is in contact above 1 N
 
@@ -27,8 +29,6 @@ def balance_state(rot: np.ndarray, com: np.ndarray, feet_pos: np.ndarray, feet_f
 def shin_points(model) -> tuple[np.ndarray, float]:
     """Where along a shin the ground can first meet it: fractions of the knee-to-foot segment
     over the calf capsule's lowest 5 cm, and the capsule's radius (the same on every leg)."""
-    import mujoco
-    from ..robot import names
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.CALVES[0])
     s = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.FEET[0])
     radius, half = model.geom_size[g, :2]
