@@ -45,7 +45,11 @@ ALL_LEVELS_ITERATIONS = 368
 ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/quad-robust-terrain/model_200.pt",
                    env=replace(TERRAIN.env, **ALL_LEVELS_START, randomization="wide-undamped"),
                    ppo=TERRAIN.ppo)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS)
+# On uneven8 most of the quad's falls are a front calf on a bump (docs/decisions.md, "Shin
+# clearance"): the all-levels stage with the shin penalty, from its state at 630.  Not shipped.
+SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
+              env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS)
 
 
 def default_config() -> Recipe:
