@@ -32,7 +32,8 @@ ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/hind-robust-rearu
                    env=replace(REARUP_ENV, **ALL_LEVELS_START), ppo=replace(ROBUST_PPO, precision="fp32"))
 # Most falls left on bumps and inclines are a rear shin touching the ground beside a planted foot
 # (docs/decisions.md, "Shin clearance"): the all-levels stage with a penalty on shins near the
-# ground, from the all-levels state at 308.  Not shipped; in progress.
+# ground, from the all-levels state at 308.  Not shipped: it gained on bumps, not at low floor
+# friction; its resume state, checkpoints/train/hind-robust-shins, stopped at 616.
 SHINS = Stage("shins", 800, init="checkpoints/train/hind-robust-all-levels/model_308.pt",
               env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS)
