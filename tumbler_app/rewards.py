@@ -176,8 +176,8 @@ def righting(s):
 SHAPING = ("righting",)
 
 TERMS = {f.__name__: f for f in (
-    tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, lin_vel_up, ang_vel_tilt, action_rate, joint_deviation,
-    orientation, lifted_foot_force, feet_air_time, base_height, standing_tall, single_support,
+    tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, lin_vel_up, ang_vel_tilt, action_rate,
+    joint_deviation, orientation, lifted_foot_force, feet_air_time, base_height, standing_tall, single_support,
     vhip_angle, vhip_acceleration, cart_table_handle, righting)}
 
 GROUPS = {

@@ -34,16 +34,17 @@ def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, 
     failed = track.failed_step >= 0
     settle = int(round(settle_s / CONTROL_DT)) if mode != "quad" else 0
     # what blocks the bar: which bodies touched first, and how many fell before the command
+    touched = track.failed_bodies[failed].sum(axis=0)
     causes = {"failed": int(failed.sum()), "before_command": int((failed & (track.failed_step < settle)).sum()),
-              "first_contacts": {b: int(n) for b, n in zip(CONTACT_BODIES, track.failed_bodies[failed].sum(axis=0)) if n}}
+              "first_contacts": {b: int(n) for b, n in zip(CONTACT_BODIES, touched) if n}}
     marks = [s for s in CHECKPOINT_STEPS if s <= steps] or [steps]
     success = {str(s): float(1.0 - ((track.failed_step >= 0) & (track.failed_step < s)).mean()) for s in marks}
     v = np.array(vx)
     with np.errstate(all="ignore"):
         vx_mean = float(np.nanmean(v)) if np.isfinite(v).any() else None
         vx_rmse = float(np.sqrt(np.nanmean((v - command) ** 2))) if np.isfinite(v).any() else None
-    return {"success": success, "causes": causes, "vx_mean": vx_mean, "vx_rmse": vx_rmse, "vx_trace": np.nanmean(v, axis=1).tolist()
-            if len(v) else []}
+    return {"success": success, "causes": causes, "vx_mean": vx_mean, "vx_rmse": vx_rmse,
+            "vx_trace": np.nanmean(v, axis=1).tolist() if len(v) else []}
 
 
 def _sum_counts(dicts) -> dict:

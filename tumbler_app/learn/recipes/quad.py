@@ -46,7 +46,8 @@ ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/
                    env=replace(TERRAIN.env, **ALL_LEVELS_START, randomization="wide-undamped"),
                    ppo=TERRAIN.ppo)
 # On uneven8 most of the quad's falls are a front calf on a bump (docs/decisions.md, "Shin
-# clearance"): the all-levels stage with the shin penalty, from its state at 630.  Not shipped.
+# clearance"): the all-levels stage with the shin penalty, from its state at 630.  Not shipped:
+# after 202 iterations uneven8 was below its init's; resume state checkpoints/train/quad-robust-shins.
 SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
               env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS)
