@@ -141,7 +141,8 @@ def test_a_flight_phase_is_standing_but_a_launch_is_not():
     def state(front_feet_down: bool) -> dict:
         contact = np.array([[front_feet_down, front_feet_down, False, False]])
         return {"rot": rot, "base_height": np.array([0.45]), "feet_contact": contact,
-                "trunk_contact": np.array([False]), "limb_contacts": np.array([0])}
+                "trunk_contact": np.array([False]), "limb_contacts": np.array([0]),
+                "body_contacts": np.zeros((1, 13), bool)}
     track = PostureTracker("front", 1)
     track.update(state(True), 0)
     assert track.standing(state(True))[0] and track.stand_step[0] == 0
