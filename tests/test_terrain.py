@@ -96,6 +96,18 @@ def test_curriculum_moves_levels_and_keeps_its_state():
     assert all(v == 2.0 for t, v in levels.items() if t != "uneven")
 
 
+def test_tile_weights_set_how_many_envs_each_tile_type_gets():
+    counts = lambda cur: np.bincount(cur.kind, minlength=len(MIXED.types))
+    # the default: uneven twice, every other type once, dealt in turn
+    np.testing.assert_array_equal(counts(TerrainCurriculum(70, np.random.default_rng(0), 0)), [10, 10, 20, 10, 10, 10])
+    weighted = TerrainCurriculum(120, np.random.default_rng(0), 0, tile_weights=(1, 0, 3, 3, 3, 2))
+    np.testing.assert_array_equal(counts(weighted), [10, 0, 30, 30, 30, 20])
+    assert not weighted.soft.any()
+    for bad in ((1, 1, 1), (1, 1, 1, 1, 1, -1), (0, 0, 0, 0, 0, 0), (1, 1, 1.5, 1, 1, 1)):
+        with pytest.raises(ValueError, match="tile_weights"):
+            EnvConfig(mode="hind", terrain="mixed", tile_weights=bad).validate()
+
+
 def test_env_on_mixed_ground_promotes_survivors_and_softens_soft_tiles():
     env = TumblerEnv(EnvConfig(mode="quad", num_envs=12, terrain="mixed", threads=1, seed=0, episode_s=0.2,
                                curriculum_init_level=0, randomization="wide"))

@@ -26,15 +26,20 @@ START_SPREAD_M = 0.5              # starts land within +-0.5 m of the tile centr
 SLOPE_START_SPREAD_M = 1.5
 
 
+# envs per tile type, in MIXED.types order: uneven tiles twice as often as the others, since the
+# paper's comparison is on uneven ground
+TILE_WEIGHTS = tuple(2 if t == "uneven" else 1 for t in MIXED.types)
+
+
 class TerrainCurriculum:
     def __init__(self, num_envs: int, rng: np.random.Generator, max_init_level: int,
-                 layout: MixedLayout = MIXED, keep_after: float | None = None):
+                 layout: MixedLayout = MIXED, keep_after: float | None = None,
+                 tile_weights: tuple | None = None):
         self.layout, self.rng = layout, rng
         # a fall after this share of the episode keeps the level (None: every fall lowers it);
         # legged_gym lowers a level on distance walked, so a robot that falls late still rises
         self.keep_after = keep_after
-        # uneven tiles twice as often as the others: the paper's comparison is on uneven ground
-        pattern = np.repeat(np.arange(len(layout.types)), [2 if t == "uneven" else 1 for t in layout.types])
+        pattern = np.repeat(np.arange(len(layout.types)), tile_weights or TILE_WEIGHTS)
         self.kind = pattern[np.arange(num_envs) % len(pattern)]
         self.level = rng.integers(0, min(max_init_level, layout.levels - 1) + 1, num_envs)
         self.soft = self.kind == layout.types.index("soft")

@@ -23,6 +23,7 @@ from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from . import observations as ob
 from .modes import COMMAND_RANGES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
+from ..robot.terrain import MIXED
 from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .starts import StartStates
@@ -76,6 +77,8 @@ class EnvConfig:
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
+    tile_weights: tuple | None = None      # mixed terrain: envs per tile type, in MIXED.types order;
+                                           # None: sim/curriculum.py TILE_WEIGHTS
 
     def validate(self) -> None:
         get_mode(self.mode)
@@ -101,6 +104,12 @@ class EnvConfig:
             raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
         if not 0.0 <= self.start_bank_share <= 1.0:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
+        if self.tile_weights is not None:
+            w = self.tile_weights
+            if (len(w) != len(MIXED.types) or not all(isinstance(x, int) and x >= 0 for x in w)
+                    or sum(w) == 0):
+                raise ValueError(f"tile_weights must be {len(MIXED.types)} non-negative integers, not all 0, "
+                                 f"one per tile type ({', '.join(MIXED.types)}); got {w}")
         scales_for(self.mode, self.ablation, self.righting, self.shin_clearance)
 
 
@@ -138,7 +147,8 @@ class TumblerEnv:
             if cfg.latency_substeps is not None:
                 ranges = replace(ranges, latency_substeps=tuple(cfg.latency_substeps))
         self.curriculum = (TerrainCurriculum(n, self.rng, cfg.curriculum_init_level,
-                                             keep_after=cfg.curriculum_keep_after)
+                                             keep_after=cfg.curriculum_keep_after,
+                                             tile_weights=cfg.tile_weights)
                            if terrain.kind == "mixed" else None)
         self._survived = np.zeros(n, bool)    # why the rows being reset ended: read by the curriculum
         self._fell = np.zeros(n, bool)

@@ -30,6 +30,7 @@ class EnvStage:
     episode_s: float | None = None
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None
+    tile_weights: tuple | None = None
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,15 @@ ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/hind-robust-rearu
 # friction; its resume state, checkpoints/train/hind-robust-shins, stopped at 616.
 SHINS = Stage("shins", 800, init="checkpoints/train/hind-robust-all-levels/model_308.pt",
               env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS)
+# The shins stage's falls on the incline and the bumps mostly come in the rear-up from four legs,
+# which its ground gave few chances at: about one env in eighteen is on a slope of 18-20 deg.  The
+# rise stage rears up twice as often (5 s episodes, three in four starts on four legs) and puts
+# three times the envs on the uneven and slope tiles (MIXED.types order), from the shins state at
+# 616.  In progress.
+RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.pt",
+             env=replace(SHINS.env, reset_shares=(0.75, 0.1, 0.15), episode_s=5.0, tile_weights=(1, 1, 3, 3, 3, 1)),
+             ppo=SHINS.ppo)
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE)
 
 
 def default_config() -> Recipe:
