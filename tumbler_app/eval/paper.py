@@ -1,6 +1,8 @@
 """The paper's experiments (Figs. 1c, 4c, 5, 6, 7) on our MuJoCo Go1."""
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from ..robot.names import CONTACT_BODIES
@@ -47,14 +49,6 @@ def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, 
             "vx_trace": np.nanmean(v, axis=1).tolist() if len(v) else []}
 
 
-def _sum_counts(dicts) -> dict:
-    out = {}
-    for d in dicts:
-        for k, v in d.items():
-            out[k] = out.get(k, 0) + v
-    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
-
-
 def paper_suite(policy, mode: str, checkpoint: str, agents: int = 100, steps: int = 1000, repeats: int = 10,
                 terrains=PAPER_TERRAINS, seed: int = 0, progress=print) -> dict:
     out = {"suite": "paper", "mode": mode, "checkpoint": checkpoint, "agents": agents, "steps": steps,
@@ -75,7 +69,8 @@ def paper_suite(policy, mode: str, checkpoint: str, agents: int = 100, steps: in
             "vx_trace": runs[0]["vx_trace"],
             "causes": {"failed": sum(x["causes"]["failed"] for x in runs),
                        "before_command": sum(x["causes"]["before_command"] for x in runs),
-                       "first_contacts": _sum_counts(x["causes"]["first_contacts"] for x in runs)},
+                       "first_contacts": dict(sum((Counter(x["causes"]["first_contacts"]) for x in runs),
+                                                 Counter()).most_common())},
         }
     return out
 
