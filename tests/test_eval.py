@@ -7,6 +7,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import write_untrained_checkpoint
@@ -30,6 +31,7 @@ def test_paper_suite_tells_a_trained_walker_from_random_weights(tmp_path):
     trained = run_paper(tmp_path, SHIPPED_QUAD, "trained")
     untrained = run_paper(tmp_path, write_untrained_checkpoint(tmp_path, "quad"), "untrained")
     assert set(trained) >= {"suite", "mode", "checkpoint", "agents", "steps", "repeats", "terrains"}
+    assert trained["floor_friction"] == 1.0
     plane, random_plane = trained["terrains"]["plane"], untrained["terrains"]["plane"]
     assert plane["success_mean"]["200"] >= 0.9
     # walking forward on the 0.8 m/s command, against a random network that falls or drifts
@@ -116,12 +118,27 @@ def test_ablation_defaults_point_at_the_350_iteration_set():
     (["--suite", "survival", "--mode", "quad", "--agents", "0"], "--agents must be positive"),
     (["--suite", "ablation", "--mode", "quad", "--ablation-dir", "nowhere"], "no ablation checkpoints"),
     (["--suite", "comedown", "--mode", "hind"], "use --mode quad"),
+    (["--suite", "paper", "--mode", "quad", "--friction", "icy"], "--friction must be a number"),
+    (["--suite", "paper", "--mode", "quad", "--friction", "3"], "--friction must be a number"),
+    (["--suite", "survival", "--mode", "quad", "--friction", "0.5"], "--friction applies to --suite paper only"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
     ckpt = write_untrained_checkpoint(tmp_path, "quad")
     rc = main(["eval", *argv, "--checkpoint", str(ckpt), "--out", str(tmp_path / "results")])
     assert rc == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_fixed_floor_friction_changes_nothing_else_the_randomisation_draws():
+    from tumbler_app.sim.rollout import eval_env
+    drawn, fixed = eval_env("quad", 8, seed=3, threads=1), eval_env("quad", 8, seed=3, threads=1, floor_friction=1.0)
+    assert np.ptp(drawn.dr.friction) > 0.1 and (fixed.dr.friction == 1.0).all()
+    floor = fixed.dr.floor
+    assert all((m.geom_friction[floor, 0] == 1.0).all() for m in fixed.physics.models)
+    for name in ("trunk_mass_offset", "kp_factor", "motor_strength", "joint_offset", "latency"):
+        np.testing.assert_array_equal(getattr(drawn.dr, name), getattr(fixed.dr, name))
+    np.testing.assert_array_equal(drawn.physics.state, fixed.physics.state)
+    drawn.close(), fixed.close()
 
 
 def test_unknown_suite_is_refused(capsys):

@@ -26,6 +26,9 @@ def add_eval_args(p) -> None:
     p.add_argument("--condition", action="append",
                    help="robustness suite: run only this condition (repeatable; default all: nominal, damping1.0, "
                         "frictionloss0.3, payload3kg, floor_friction0.25, kd0.5, kd2, latency20ms, motor0.8)")
+    p.add_argument("--friction", default=None,
+                   help="paper suite: every agent's floor friction, or 'randomized' to draw it per agent from the "
+                        "eval randomisation (default 1.0, as legged_gym's play script evaluates)")
     p.add_argument("--directions", type=int, default=8, choices=(8, 16))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--roll", type=float, default=None,
@@ -54,6 +57,24 @@ def _load(path: str, mode: str | None):
     return policy
 
 
+def _paper_friction(text: str | None, suite: str) -> float | None:
+    """--friction: None (the paper suite's default), 'randomized' (drawn per agent) or a number."""
+    from .paper import PAPER_FRICTION
+    if text is None:
+        return PAPER_FRICTION
+    if suite != "paper":
+        raise ValueError("--friction applies to --suite paper only")
+    if text == "randomized":
+        return None
+    try:
+        mu = float(text)
+    except ValueError:
+        raise ValueError(f"--friction must be a number in [0.05, 2] or 'randomized', got {text!r}") from None
+    if not 0.05 <= mu <= 2.0:
+        raise ValueError(f"--friction must be a number in [0.05, 2] or 'randomized', got {text!r}")
+    return mu
+
+
 def run_eval(args) -> int:
     from . import paper, plots, survival
     from ..robot import parse_terrain
@@ -72,6 +93,7 @@ def run_eval(args) -> int:
         unknown = [c for c in conditions if c not in CONDITIONS]
         if unknown:
             raise ValueError(f"unknown condition {', '.join(unknown)}; choose from {', '.join(CONDITIONS)}")
+    friction = _paper_friction(getattr(args, "friction", None), args.suite)
     if roll is not None and args.update_card:
         raise ValueError("--roll is a diagnostic; the model card keeps the fully fallen figure (drop --update-card)")
     terrains = args.terrain or list(paper.PAPER_TERRAINS)
@@ -105,7 +127,7 @@ def run_eval(args) -> int:
         result = survival.come_down(_load(ckpt, "quad"), args.agents, args.seed)
     elif args.suite == "paper":
         result = paper.paper_suite(_load(ckpt, args.mode), args.mode, ckpt, args.agents, args.steps, args.repeats,
-                                   terrains, args.seed)
+                                   terrains, args.seed, friction=friction)
         png = plots.plot_paper(result, out / f"paper_{args.mode}.png")
     elif args.suite == "push":
         runs = [dict(paper.push_suite(_load(ckpt, args.mode), args.mode, args.directions, seed=args.seed),

@@ -11,15 +11,21 @@ from ..sim.modes import get_mode, heading_yaw
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
 PAPER_TERRAINS = ("plane", "slope20", "uneven4", "uneven8", "rough4", "rough8")
+# The paper ran its comparison in Isaac Gym; legged_gym's play script, which the authors' code
+# builds on, evaluates with floor friction not randomised (the terrain's 1.0).  Drawn per agent
+# from the training range instead, slope20 would hold some agents below tan(20 deg) = 0.36, where
+# no policy can stand still on it; low floor friction is the robustness suite's condition.
+PAPER_FRICTION = 1.0
 CHECKPOINT_STEPS = (200, 400, 600, 800, 1000)
 
 
 def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, seed: int,
-                      command: float = 0.8, settle_s: float = 3.0) -> dict:
+                      command: float = 0.8, settle_s: float = 3.0, friction: float | None = None) -> dict:
     """Fig. 6: walk forward at `command` m/s; an agent fails once trunk, hip, thigh or calf touch
     the ground.  Success at each checkpoint step = agents not failed by then.  Bipedal agents
-    start on four legs and are given settle_s to stand before the command starts."""
-    env = eval_env(mode, agents, terrain=terrain, seed=seed, seconds=steps * CONTROL_DT)
+    start on four legs and are given settle_s to stand before the command starts.  friction: every
+    agent's floor friction (None: drawn from the eval randomisation)."""
+    env = eval_env(mode, agents, terrain=terrain, seed=seed, seconds=steps * CONTROL_DT, floor_friction=friction)
     run = Runner(env, policy)
     track = PostureTracker(mode, agents)
     cmd = np.zeros((agents, 3))
@@ -50,13 +56,14 @@ def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, 
 
 
 def paper_suite(policy, mode: str, checkpoint: str, agents: int = 100, steps: int = 1000, repeats: int = 10,
-                terrains=PAPER_TERRAINS, seed: int = 0, progress=print) -> dict:
+                terrains=PAPER_TERRAINS, seed: int = 0, progress=print, friction: float | None = PAPER_FRICTION) -> dict:
     out = {"suite": "paper", "mode": mode, "checkpoint": checkpoint, "agents": agents, "steps": steps,
-           "repeats": repeats, "command_mps": 0.8, "terrains": {}}
+           "repeats": repeats, "command_mps": 0.8, "floor_friction": "randomized" if friction is None else friction,
+           "terrains": {}}
     for terrain in terrains:
         runs = []
         for r in range(repeats):
-            runs.append(paper_terrain_run(policy, mode, terrain, agents, steps, seed + 1000 * r))
+            runs.append(paper_terrain_run(policy, mode, terrain, agents, steps, seed + 1000 * r, friction=friction))
             progress(f"  {terrain} repeat {r + 1}/{repeats}: success {runs[-1]['success']}")
         keys = runs[0]["success"].keys()
         vxm = [x["vx_mean"] for x in runs if x["vx_mean"] is not None]

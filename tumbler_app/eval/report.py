@@ -104,8 +104,8 @@ def results_markdown(cards: dict, results: Path) -> str:
     out += ["## Paper suite", "", "Success (no trunk, hip, thigh or calf contact) at step 1000, walking at "
             "0.8 m/s; mean ± std over the repeats. Bars from the robust-policies issue in brackets.", ""]
     terrains = _keys(cards, "paper", "terrains")
-    out.append("| mode | agents x repeats | " + " | ".join(terrains) + " |")
-    out.append("| --- | --- | " + " | ".join("---" for _ in terrains) + " |")
+    out.append("| mode | agents x repeats | floor friction | " + " | ".join(terrains) + " |")
+    out.append("| --- | --- | --- | " + " | ".join("---" for _ in terrains) + " |")
     for mode, card in cards.items():
         paper = card.get("eval", {}).get("paper")
         if not paper:
@@ -120,7 +120,9 @@ def results_markdown(cards: dict, results: Path) -> str:
             bar = PAPER_BARS.get(card.get("mode", mode), {}).get(t)
             cells.append(f"{r['success_mean'][last]:.2f} ± {r['success_std'][last]:.2f}"
                          + (f" [{bar:.2f}]" if bar is not None else ""))
-        out.append(f"| {mode} | {paper['agents']} x {paper['repeats']} | " + " | ".join(cells) + " |")
+        # files measured before the suite fixed the friction drew it per agent
+        friction = paper.get("floor_friction", "randomized")
+        out.append(f"| {mode} | {paper['agents']} x {paper['repeats']} | {friction} | " + " | ".join(cells) + " |")
     out += ["", "## Robustness", "", "One change at a time on flat ground, 20 s, random commands in the "
             "mode's range, two 0.5 m/s kicks; upright rate (bar 0.90) and mean forward-speed error (m/s).", ""]
     conds = _keys(cards, "robustness", "conditions")

@@ -77,6 +77,7 @@ class EnvConfig:
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
+    floor_friction: float | None = None    # every env's floor friction, in place of the randomisation's draw
     tile_weights: tuple | None = None      # mixed terrain: envs per tile type, in MIXED.types order;
                                            # None: sim/curriculum.py TILE_WEIGHTS
 
@@ -104,6 +105,10 @@ class EnvConfig:
             raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
         if not 0.0 <= self.start_bank_share <= 1.0:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
+        if self.floor_friction is not None and not 0.05 <= self.floor_friction <= 2.0:
+            raise ValueError(f"floor_friction must lie in [0.05, 2], got {self.floor_friction}")
+        if self.floor_friction is not None and not self.randomize:
+            raise ValueError("floor_friction replaces the randomisation's draw of it; it needs randomize")
         if self.tile_weights is not None:
             w = self.tile_weights
             if (len(w) != len(MIXED.types) or not all(isinstance(x, int) and x >= 0 for x in w)
@@ -146,6 +151,8 @@ class TumblerEnv:
             ranges = RANGES[cfg.randomization]
             if cfg.latency_substeps is not None:
                 ranges = replace(ranges, latency_substeps=tuple(cfg.latency_substeps))
+            if cfg.floor_friction is not None:   # still drawn, so every other parameter keeps its value
+                ranges = replace(ranges, friction=(cfg.floor_friction, cfg.floor_friction))
         self.curriculum = (TerrainCurriculum(n, self.rng, cfg.curriculum_init_level,
                                              keep_after=cfg.curriculum_keep_after,
                                              tile_weights=cfg.tile_weights)

@@ -17,15 +17,17 @@ from .modes import STAND_COS, get_mode, up_alignment
 
 def eval_env(mode: str, agents: int, terrain: str = "plane", seed: int = 0, randomize: bool = True,
              start: str = "quad", seconds: float = 20.0, threads: int = 2,
-             biped_tilt: tuple = (1.0, 1.0), fallen_tilt: tuple = (1.0, 1.0)) -> TumblerEnv:
+             biped_tilt: tuple = (1.0, 1.0), fallen_tilt: tuple = (1.0, 1.0),
+             floor_friction: float | None = None) -> TumblerEnv:
     """start: 'quad' (quadruped stance), 'stance' (the mode's own stance; for quad a hind or front
-    stance, tilted a fraction biped_tilt of the way up) or 'fallen'."""
+    stance, tilted a fraction biped_tilt of the way up) or 'fallen'.  floor_friction: every agent's,
+    in place of the randomisation's draw (None: drawn)."""
     shares = {"quad": (1.0, 0.0, 0.0), "stance": (0.0, 1.0, 0.0), "fallen": (0.0, 0.0, 1.0)}[start]
     cfg = EnvConfig(mode=mode, num_envs=agents, terrain=terrain, seed=seed, threads=threads, randomize=randomize,
                     noise=True, pushes=False, command_interval_s=1e9, episode_s=seconds + 60.0,
                     reset_shares=shares, terminate_on_contact=False, terminate_on_limb_contact=False,
                     terminate_on_lifted_contact=False, fallen_grace_s=0.0, biped_tilt=tuple(biped_tilt),
-                    fallen_tilt=tuple(fallen_tilt))
+                    fallen_tilt=tuple(fallen_tilt), floor_friction=floor_friction)
     return TumblerEnv(cfg)
 
 
