@@ -119,7 +119,8 @@ def test_ablation_defaults_point_at_the_350_iteration_set():
     (["--suite", "ablation", "--mode", "quad", "--ablation-dir", "nowhere"], "no ablation checkpoints"),
     (["--suite", "comedown", "--mode", "hind"], "use --mode quad"),
     (["--suite", "paper", "--mode", "quad", "--friction", "icy"], "--friction must be a number"),
-    (["--suite", "paper", "--mode", "quad", "--friction", "3"], "--friction must be a number"),
+    (["--suite", "paper", "--mode", "quad", "--friction", "3", "--repeats", "1", "--terrain", "plane"],
+     "floor_friction must lie in [0.05, 2]"),
     (["--suite", "survival", "--mode", "quad", "--friction", "0.5"], "--friction applies to --suite paper only"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):

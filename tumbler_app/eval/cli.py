@@ -58,7 +58,8 @@ def _load(path: str, mode: str | None):
 
 
 def _paper_friction(text: str | None, suite: str) -> float | None:
-    """--friction: None (the paper suite's default), 'randomized' (drawn per agent) or a number."""
+    """--friction: None (the paper suite's default), 'randomized' (drawn per agent) or a number (its
+    range is checked where the env takes it, EnvConfig.validate)."""
     from .paper import PAPER_FRICTION
     if text is None:
         return PAPER_FRICTION
@@ -67,12 +68,9 @@ def _paper_friction(text: str | None, suite: str) -> float | None:
     if text == "randomized":
         return None
     try:
-        mu = float(text)
+        return float(text)
     except ValueError:
-        raise ValueError(f"--friction must be a number in [0.05, 2] or 'randomized', got {text!r}") from None
-    if not 0.05 <= mu <= 2.0:
-        raise ValueError(f"--friction must be a number in [0.05, 2] or 'randomized', got {text!r}")
-    return mu
+        raise ValueError(f"--friction must be a number or 'randomized', got {text!r}") from None
 
 
 def run_eval(args) -> int:

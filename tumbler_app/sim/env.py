@@ -21,9 +21,9 @@ from tensordict import TensorDict
 from .. import balance
 from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
+from ..robot.terrain import MIXED
 from . import observations as ob
 from .modes import COMMAND_RANGES, STAND_COS, get_mode, heading_yaw, up_alignment, world_to_heading
-from ..robot.terrain import MIXED
 from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .starts import StartStates

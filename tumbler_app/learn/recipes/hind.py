@@ -1,6 +1,6 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages (then all-levels and shins, not shipped), from the
+`hind-robust`: the robust and rear-up stages, then all-levels, shins and rise (shipped), from the
 kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of
 the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
 change what this recipe starts from)."""
@@ -23,7 +23,7 @@ ROBUST_ITERATIONS = 1219
 # rear-ups per sample) and the curriculum starting up to 4 cm bumps, keeping some fallen starts so
 # getting up is not forgotten
 REARUP_ENV = replace(ROBUST_ENV, reset_shares=(0.6, 0.25, 0.15), episode_s=10.0, curriculum_init_level=4)
-# the shipped hind-robust.pt is this stage at 599 (checkpoints/train/hind-robust-rearup has run on since)
+# hind-robust.pt was this stage at 599 until the rise stage (checkpoints/train/hind-robust-rearup ran on)
 REARUP_ITERATIONS = 599
 # The rear-up stage's curriculum sat at levels 4.3-5.0 for 1300 iterations; as the quad's
 # all-levels stage (recipes/quad.py), envs start on every level, in fp32, from the rear-up state at
@@ -32,15 +32,16 @@ ALL_LEVELS = Stage("all-levels", 1000, init="checkpoints/train/hind-robust-rearu
                    env=replace(REARUP_ENV, **ALL_LEVELS_START), ppo=replace(ROBUST_PPO, precision="fp32"))
 # Most falls left on bumps and inclines are a rear shin touching the ground beside a planted foot
 # (docs/decisions.md, "Shin clearance"): the all-levels stage with a penalty on shins near the
-# ground, from the all-levels state at 308.  Not shipped: it gained on bumps, not at low floor
-# friction; its resume state, checkpoints/train/hind-robust-shins, stopped at 616.
+# ground, from the all-levels state at 308; its resume state, checkpoints/train/hind-robust-shins,
+# stopped at 616, where the rise stage starts.
 SHINS = Stage("shins", 800, init="checkpoints/train/hind-robust-all-levels/model_308.pt",
               env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
 # The shins stage's falls on the incline and the bumps mostly come in the rear-up from four legs,
 # which its ground gave few chances at: about one env in eighteen is on a slope of 18-20 deg.  The
 # rise stage rears up twice as often (5 s episodes, three in four starts on four legs) and puts
 # three times the envs on the uneven and slope tiles (MIXED.types order), from the shins state at
-# 616.  In progress.
+# 616.  The shipped hind-robust.pt is this stage at 617; its resume state,
+# checkpoints/train/hind-robust-rise, stopped at 706 (docs/decisions.md, "More rear-ups").
 RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.pt",
              env=replace(SHINS.env, reset_shares=(0.75, 0.1, 0.15), episode_s=5.0, tile_weights=(1, 1, 3, 3, 3, 1)),
              ppo=SHINS.ppo)
