@@ -83,6 +83,8 @@ def readme_table(cards: dict) -> str:
     for mode, card in cards.items():
         ev = card.get("eval", {})
         paper = " / ".join(_f(_paper_last(card, t)) for t in ("plane", "slope20", "uneven4", "uneven8"))
+        if ev.get("paper") and ev["paper"].get("floor_friction", "randomized") == "randomized":
+            paper += " (friction randomized)"   # measured before the suite fixed it at 1.0
         rob = ev.get("robustness", {}).get("conditions")
         worst = min(rob.items(), key=lambda kv: kv[1]["upright_rate"]) if rob else None
         rob_text = f"{worst[1]['upright_rate']:.2f} ({worst[0]})" if worst else "–"
