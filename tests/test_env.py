@@ -238,6 +238,19 @@ def test_commands_and_heading_frame_convention():
     np.testing.assert_allclose(v, [[1.0, 0.0, 0.0]], atol=1e-12)
 
 
+def test_a_stage_command_range_widens_the_draws_and_bad_ranges_are_refused():
+    wide = ((-1.0, 1.0), (-0.5, 0.5), (-0.8, 0.8))
+    env = make(num_envs=400, command_range=wide)
+    env._resample_commands(np.arange(400))
+    vx = env.commands[:, 0]
+    # the mode's own range stops at 0.8 m/s; the stage's reaches past it on both sides
+    assert vx.max() > 0.9 and vx.min() < -0.9 and np.abs(vx).max() <= 1.0
+    assert np.abs(make(num_envs=400).commands[:, 0]).max() <= 0.8
+    for bad in (((-1.0, 1.0),), ((1.0, -1.0), (0, 0), (0, 0)), ((-3.0, 3.0), (0, 0), (0, 0))):
+        with pytest.raises(ValueError, match="command_range"):
+            EnvConfig(mode="hind", command_range=bad).validate()
+
+
 def test_domain_randomisation_changes_the_models():
     env = make(num_envs=8)
     masses = np.array([m.body_mass[1] for m in env.physics.models])

@@ -35,6 +35,8 @@ from .timing import CONTROL_DT, MAX_QVEL, SUBSTEPS
 # handle (2), DR parameters, terrain level and ground softness (2)
 PRIVILEGED_DIM = 3 + 3 + 4 + 4 + 2 + 2 + PRIVILEGED_DR_DIM + 2
 CRITIC_DIM = ob.OBS_DIM + PRIVILEGED_DIM
+# the widest command range a stage may train (vx, vy m/s; yaw rate rad/s): twice the authors' [-1, 1]
+COMMAND_LIMITS = np.array([2.0, 2.0, 2.0])
 # Where episodes start (quadruped stance, the mode's own stance, fallen).  On two legs half the
 # starts are already standing: rearing up is easy, balancing is where the samples go
 # (docs/decisions.md, "Reset shares").
@@ -109,6 +111,12 @@ class EnvConfig:
             raise ValueError(f"floor_friction must lie in [0.05, 2], got {self.floor_friction}")
         if self.floor_friction is not None and not self.randomize:
             raise ValueError("floor_friction replaces the randomisation's draw of it; it needs randomize")
+        if self.command_range is not None:
+            r = np.asarray(self.command_range, float)
+            if r.shape != (3, 2) or not (r[:, 0] <= r[:, 1]).all() or (np.abs(r) > COMMAND_LIMITS[:, None]).any():
+                raise ValueError(f"command_range must be three (lo, hi) pairs, lo <= hi, for vx, vy and yaw rate, "
+                                 f"within +-{COMMAND_LIMITS[0]:g} m/s, +-{COMMAND_LIMITS[1]:g} m/s and "
+                                 f"+-{COMMAND_LIMITS[2]:g} rad/s; got {self.command_range}")
         if self.tile_weights is not None:
             w = self.tile_weights
             if (len(w) != len(MIXED.types) or not all(isinstance(x, int) and x >= 0 for x in w)

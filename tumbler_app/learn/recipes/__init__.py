@@ -31,6 +31,7 @@ class EnvStage:
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None
     tile_weights: tuple | None = None
+    command_range: tuple | None = None
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from ...sim.modes import COMMAND_RANGES
 from . import ALL_LEVELS_START, FINETUNE_PPO, ROBUST_GROUND, EnvStage, Recipe, Stage
 
 # Getting up and standing are practised every episode: a share of the starts are fallen poses,
@@ -45,7 +46,15 @@ SHINS = Stage("shins", 800, init="checkpoints/train/hind-robust-all-levels/model
 RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.pt",
              env=replace(SHINS.env, reset_shares=(0.75, 0.1, 0.15), episode_s=5.0, tile_weights=(1, 1, 3, 3, 3, 1)),
              ppo=SHINS.ppo)
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE)
+# hind-robust.pt falls on 8 cm bumps mostly while walking, and the faster it is told to walk the
+# more: 0.8 m/s, the paper's command, is the edge of the hind command range (sim/modes.py), where
+# few envs train.  The stride stage trains vx up to 1 m/s, the authors' range, with one more share
+# of uneven tiles, from the shipped rise state at 617.  In progress.
+STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_617.pt",
+               env=replace(RISE.env, tile_weights=(1, 1, 4, 3, 3, 1),
+                           command_range=((-1.0, 1.0), *COMMAND_RANGES["hind"][1:])),
+               ppo=RISE.ppo)
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE)
 
 
 def default_config() -> Recipe:
