@@ -139,7 +139,11 @@ def test_a_fixed_floor_friction_changes_nothing_else_the_randomisation_draws():
     for name in ("trunk_mass_offset", "kp_factor", "motor_strength", "joint_offset", "latency"):
         np.testing.assert_array_equal(getattr(drawn.dr, name), getattr(fixed.dr, name))
     np.testing.assert_array_equal(drawn.physics.state, fixed.physics.state)
-    drawn.close(), fixed.close()
+    # on the nominal robot too (the robustness suite's icy floor)
+    icy = eval_env("quad", 4, seed=3, threads=1, randomize=False, floor_friction=0.25)
+    assert all((m.geom_friction[icy.dr.floor, 0] == 0.25).all() for m in icy.physics.models)
+    assert len({m.body_mass[1] for m in icy.physics.models}) == 1
+    drawn.close(), fixed.close(), icy.close()
 
 
 def test_unknown_suite_is_refused(capsys):

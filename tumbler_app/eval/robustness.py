@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..robot import names
 from ..sim.env import CONTROL_DT
 from ..sim.modes import COMMAND_RANGES
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
@@ -27,13 +26,6 @@ def _scale_servo(env, kp: float, kd: float) -> None:
         m.actuator_gainprm[act, 0] *= kp
         m.actuator_biasprm[act, 1] *= kp
         m.actuator_biasprm[act, 2] *= kd
-
-
-def _floor_friction(env, mu: float) -> None:
-    for m in env.physics.models:
-        for g in range(m.ngeom):
-            if m.geom(g).name.startswith(names.GROUND):
-                m.geom_friction[g, 0] = mu
 
 
 def _trunk_payload(env, kg: float) -> None:
@@ -57,7 +49,7 @@ CONDITIONS = {
     "damping1.0": lambda env: _joint(env, "dof_damping", 1.0),
     "frictionloss0.3": lambda env: _joint(env, "dof_frictionloss", 0.3),
     "payload3kg": lambda env: _trunk_payload(env, 3.0),
-    "floor_friction0.25": lambda env: _floor_friction(env, 0.25),
+    "floor_friction0.25": lambda env: env.dr.fix_floor_friction(0.25),
     "kd0.5": lambda env: _scale_servo(env, 1.0, 0.5),
     "kd2": lambda env: _scale_servo(env, 1.0, 2.0),
     "latency20ms": lambda env: _latency(env, 4),

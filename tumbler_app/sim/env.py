@@ -79,7 +79,7 @@ class EnvConfig:
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
-    floor_friction: float | None = None    # every env's floor friction, in place of the randomisation's draw
+    floor_friction: float | None = None    # every env's floor friction, in place of the drawn or nominal one
     tile_weights: tuple | None = None      # mixed terrain: envs per tile type, in MIXED.types order;
                                            # None: sim/curriculum.py TILE_WEIGHTS
 
@@ -109,8 +109,6 @@ class EnvConfig:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
         if self.floor_friction is not None and not 0.05 <= self.floor_friction <= 2.0:
             raise ValueError(f"floor_friction must lie in [0.05, 2], got {self.floor_friction}")
-        if self.floor_friction is not None and not self.randomize:
-            raise ValueError("floor_friction replaces the randomisation's draw of it; it needs randomize")
         if self.command_range is not None:
             r = np.asarray(self.command_range, float)
             if r.shape != (3, 2) or not (r[:, 0] <= r[:, 1]).all() or (np.abs(r) > COMMAND_LIMITS[:, None]).any():
@@ -169,6 +167,8 @@ class TumblerEnv:
         self._fell = np.zeros(n, bool)
         self._progress = np.zeros(n)          # the share of its episode a row had run when it ended
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
+        if cfg.floor_friction is not None and ranges is None:
+            self.dr.fix_floor_friction(cfg.floor_friction)
         self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance)
         self.q_default = np.array(names.DEFAULT_POSE)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))

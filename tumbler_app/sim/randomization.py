@@ -132,6 +132,13 @@ class DomainRandomization:
             m.dof_frictionloss[self.dofs] = self.frictionloss0 + self.joint_frictionloss[i]
             m.dof_armature[self.dofs] = self.armature0 * self.armature_scale[i]
 
+    def fix_floor_friction(self, mu: float) -> None:
+        """Every env's floor friction mu, on an un-randomised env (a randomised one draws it at
+        each reset: narrow its range instead)."""
+        self.friction[:] = mu
+        for m in self.models:
+            m.geom_friction[self.floor, 0] = mu
+
     def privileged(self) -> np.ndarray:
         """(N, 24) for the critic: friction, trunk mass offset, trunk CoM offset (3), motor
         strengths (12), mean Kp and Kd factors, mean |joint offset|, latency, joint damping,
