@@ -392,6 +392,26 @@ def test_start_bank_starts_quad_episodes_from_recorded_states(tmp_path):
     assert 0.35 < from_bank.mean() < 0.65
 
 
+def test_a_bipedal_env_rears_up_from_recorded_quad_states(tmp_path):
+    """A hind env's bank replaces its quadruped starts (the switch from a walking quad), not its
+    own stances; the recorded targets come with them."""
+    from tumbler_app.sim.start_bank import save_start_bank
+    quiet = dict(pushes=False, randomize=False, noise=False)
+    source = make(mode="quad", reset_shares=(1.0, 0.0, 0.0), **quiet)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        source.step(torch.from_numpy(rng.uniform(-1, 1, (16, 12))))
+    recorded, targets = source.physics.state.copy(), source.targets.copy()
+    bank = save_start_bank(tmp_path / "quad.npz", recorded, np.array(["quad"] * 16), [], targets=targets)
+    env = make(mode="hind", num_envs=40, reset_shares=(0.5, 0.5, 0.0), start_bank=str(bank), start_bank_share=1.0,
+               **quiet)
+    gap = np.abs(env.physics.state[:, None, env.qadr] - recorded[None, :, env.qadr]).max(axis=2)
+    from_bank = gap.min(axis=1) < 1e-12
+    upright = env.measure()["up_cos"] > 0.8         # the hind stance: nose up
+    assert from_bank.sum() > 10 and (from_bank != upright).all()
+    np.testing.assert_allclose(env.targets[from_bank], targets[gap.argmin(axis=1)[from_bank]])
+
+
 def test_a_banked_start_moves_as_the_live_switch_it_was_recorded_from(tmp_path):
     """Through one control step of latency the recorded policy's targets still act, at a live
     switch and at a banked start alike; a bank without them jerks the legs towards the default pose."""
@@ -469,8 +489,9 @@ def test_start_bank_refuses_bad_files_and_modes(tmp_path):
                              history=np.zeros((4, 45)))
     with pytest.raises(StartBankError, match=r"history of shape \(4, 45\), need \(4, 135\)"):
         make(mode="quad", start_bank=str(narrow))
-    with pytest.raises(ValueError, match="quad envs only"):
-        make(mode="hind", start_bank=str(wrong))
+    hind_states = save_start_bank(tmp_path / "hind.npz", np.zeros((4, env.physics.nstate)), np.array(["hind"] * 4), [])
+    with pytest.raises(StartBankError, match="holds hind states; a hind env starts from quad ones"):
+        make(mode="hind", start_bank=str(hind_states))
 
 
 def test_lift_over_bumps_in_closed_form():

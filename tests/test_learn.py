@@ -528,7 +528,6 @@ def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_
     assert bank_file.stat().st_mtime_ns == before
     capsys.readouterr()
     for argv, message in (
-            (["--recipe", "hind", "--set", f"env.handover_from=['{front}']"], "applies to quad recipes only"),
             (["--recipe", "quad", "--set", "handover.env.handover_from=None"], "bank_share needs handover_from"),
             (["--recipe", "quad", "--set", "handover.env.bank_share=1.5"], "bank_share must lie in [0, 1]"),
             (["--recipe", "quad", "--set", f"handover.env.handover_from=['{tmp_path / 'x.pt'}']"], "no such file")):
@@ -536,7 +535,12 @@ def test_handover_bank_is_recorded_from_walking_policies_and_kept_on_resume(tmp_
         assert message in capsys.readouterr().err
     quad = os.path.join(os.path.dirname(__file__), "..", "checkpoints", "quad.pt")
     assert main([*common, "--set", f"env.handover_from=['{quad}']", "--set", "iterations=1",
-                 "--run-dir", str(tmp_path / "q2")]) != 0
+                 "--run-dir", str(tmp_path / "q2")]) == 2
+    assert "the quad run's handover bank records the hind and front policies" in capsys.readouterr().err
+    assert main(["train", "--recipe", "hind", "--stage", "getup", "--run-dir", str(tmp_path / "h"), "--threads", "1",
+                 "--set", "num_envs=16", "--set", "getup.init=fresh", "--set", "iterations=1",
+                 "--set", f"env.handover_from=['{front}']"]) == 2
+    assert "the hind run's handover bank records the quad policy" in capsys.readouterr().err
 
 
 def test_a_handover_bank_gives_each_mode_the_same_share_however_many_files_it_has():

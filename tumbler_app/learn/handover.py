@@ -1,8 +1,9 @@
-"""Record where the bipedal policies hand over to the quad policy: the states of the hind and
-front policies walking, saved as a start bank (sim/start_bank.py) for the quad training run.
+"""Record where one mode's policies hand over to another's: the states of the hind and front
+policies walking, saved as a start bank (sim/start_bank.py) for a quad training run, or of the
+quad policy walking, for a hind or front run (its rear-ups start from them).
 
-Each bipedal policy starts in the quadruped stance, rises, and walks under random commands with
-an occasional small kick; every SNAPSHOT_S while it stands in its mode (no trunk, thigh or calf
+Each policy starts in the quadruped stance (a bipedal one rises), and walks under random
+commands with an occasional small kick; every SNAPSHOT_S while it stands in its mode (no trunk, thigh or calf
 contact so far), its state is kept.  That is the distribution a mode switch meets in the app and
 in `tumbler eval --suite transitions`, recorded with other seeds than the evaluation's.
 """
@@ -49,15 +50,17 @@ def record_walking_states(policy, agents: int, seed: int, threads: int = 2) -> t
     return np.concatenate(kept), np.concatenate(targets), np.concatenate(history)
 
 
-def record_handover_bank(policy_paths: list, path: Path, agents: int = 256, seed: int = 1000,
-                         threads: int = 2) -> dict:
-    """Record the bank of every bipedal policy in policy_paths into path; a summary dict."""
+def record_handover_bank(policy_paths: list, path: Path, for_mode: str = "quad", agents: int = 256,
+                         seed: int = 1000, threads: int = 2) -> dict:
+    """Record the bank of every policy in policy_paths into path, for a for_mode run to start
+    from: bipedal policies for a quad run, the quad policy for a hind or front one; a summary dict."""
     recorded, recorded_targets, recorded_history, modes = [], [], [], []
     for source in policy_paths:
         policy = load_policy(source)
         mode = policy.meta["mode"]
-        if mode == "quad":
-            raise ValueError(f"{source}: a quad policy; the handover bank records the hind and front policies")
+        if (mode == "quad") == (for_mode == "quad"):
+            wanted = "hind and front policies" if for_mode == "quad" else "quad policy"
+            raise ValueError(f"{source}: a {mode} policy; the {for_mode} run's handover bank records the {wanted}")
         got, got_targets, got_history = record_walking_states(policy, agents, seed, threads)
         if len(got) == 0:
             raise ValueError(f"{source}: the {mode} policy never stood, so it leaves no handover states")

@@ -54,9 +54,8 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
     if ppo.action_std_final is not None and (ppo.action_std is None or not 0.0 < ppo.action_std_final <= ppo.action_std):
         raise UsageError(f"stage {stage.name}: action_std_final needs an action_std to fall from and must lie "
                          f"in (0, action_std], got {ppo.action_std_final} (action_std {ppo.action_std})")
-    for name in ("biped_tilt", "handover_from"):
-        if getattr(env_stage, name) is not None and recipe.mode != "quad":
-            raise UsageError(f"stage {stage.name}: {name} applies to quad recipes only (their bipedal starts)")
+    if env_stage.biped_tilt is not None and recipe.mode != "quad":
+        raise UsageError(f"stage {stage.name}: biped_tilt applies to quad recipes only (their bipedal starts)")
     if env_stage.bank_share is not None and not env_stage.handover_from:
         raise UsageError(f"stage {stage.name}: bank_share needs handover_from (the recording it draws from)")
     for source in env_stage.handover_from or ():

@@ -262,7 +262,7 @@ def _record_bank(settings: dict, seed: int) -> str:
     started = time.monotonic()
     try:
         got = record_handover_bank(settings["handover_from"], settings["run_dir"] / HANDOVER_BANK,
-                                   agents=HANDOVER_AGENTS, seed=seed + 1000,
+                                   for_mode=settings["mode"], agents=HANDOVER_AGENTS, seed=seed + 1000,
                                    threads=settings["threads"])
     except (CheckpointError, ValueError) as exc:
         raise UsageError(f"--handover-from: {exc}") from None

@@ -28,7 +28,7 @@ from .curriculum import TerrainCurriculum
 from .randomization import PRIVILEGED_DR_DIM, RANGES, DomainRandomization
 from .starts import StartStates
 from .measure import balance_state, shin_clearance, shin_points
-from .start_bank import draw_bank_states, load_start_bank
+from .start_bank import StartBankError, draw_bank_states, load_start_bank
 from .timing import CONTROL_DT, MAX_QVEL, SUBSTEPS
 
 # privileged: body vel (3), CoM-CoP base (3), feet heights (4), contacts (4), push xy (2), theta,
@@ -68,8 +68,9 @@ class EnvConfig:
                                            # tilt, U(lo, hi) (see sim/starts.py tilted_biped)
     fallen_tilt: tuple = (1.0, 1.0)        # fallen starts: fraction of the roll onto the side / back,
                                            # U(lo, hi) (see sim/starts.py fallen)
-    start_bank: str | None = None          # quad envs: .npz of recorded bipedal states (start_bank.py)
-    start_bank_share: float = 0.5          # the share of the bipedal starts drawn from it
+    start_bank: str | None = None          # .npz of recorded states (start_bank.py): bipedal ones for
+                                           # quad envs, quadruped ones for hind and front envs
+    start_bank_share: float = 0.5          # the share of those starts drawn from it
     terminate_on_contact: bool = True      # trunk / hip ground contact ends the episode
     terminate_on_limb_contact: bool = True  # thigh / calf contact ends it too (see _done_flags)
     terminate_on_lifted_contact: bool = True  # on two legs, a lifted foot down after standing ends it
@@ -103,8 +104,6 @@ class EnvConfig:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
         if self.push_interval_range is not None and not 0.5 <= self.push_interval_range[0] <= self.push_interval_range[1]:
             raise ValueError(f"push_interval_range must satisfy 0.5 <= lo <= hi, got {self.push_interval_range}")
-        if self.start_bank is not None and self.mode != "quad":
-            raise ValueError("start_bank applies to quad envs only (their bipedal starts)")
         if not 0.0 <= self.start_bank_share <= 1.0:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
         if self.floor_friction is not None and not 0.05 <= self.floor_friction <= 2.0:
@@ -152,6 +151,11 @@ class TumblerEnv:
         self.physics = BatchedPhysics(self.model, n, SUBSTEPS, cfg.threads)
         self.start_bank = (load_start_bank(cfg.start_bank, self.physics.nstate, ob.HISTORY_DIM - ob.OBS_DIM)
                            if cfg.start_bank else None)
+        if self.start_bank is not None:
+            takes_over_from = {"hind", "front"} if cfg.mode == "quad" else {"quad"}
+            if not set(self.start_bank.modes) <= takes_over_from:
+                raise StartBankError(f"start bank {cfg.start_bank}: holds {', '.join(self.start_bank.modes)} states; "
+                                     f"a {cfg.mode} env starts from {' or '.join(sorted(takes_over_from))} ones")
         ranges = None
         if cfg.randomize:
             ranges = RANGES[cfg.randomization]
@@ -467,21 +471,24 @@ class TumblerEnv:
         else:
             own_mode = self.mode.name if self.mode.name != "quad" else None
             own_states = self.starts.stance(own, own_mode)
-        banked = np.zeros(len(own), bool)
+        # a bank replaces a share of the starts of the mode it was recorded in: the bipedal ones
+        # of a quad env, the quadruped ones of a hind or front env
+        pool = own if self.mode.name == "quad" else quad
+        banked_rows, pick = pool[:0], None
         if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
-            banked = self.rng.random(len(own)) < cfg.start_bank_share
-        pick = None
-        if banked.any():
-            xy, _ = self.starts.spawn_xy_yaw(own[banked])
-            own_states[banked], pick = draw_bank_states(self.start_bank, int(banked.sum()), self.rng, xy,
-                                                        self.ground, self.base_qpos)
+            banked_rows = pool[self.rng.random(len(pool)) < cfg.start_bank_share]
         states[kind == 1] = own_states
+        if len(banked_rows):
+            xy, _ = self.starts.spawn_xy_yaw(banked_rows)
+            states[np.isin(rows, banked_rows)], pick = draw_bank_states(
+                self.start_bank, len(banked_rows), self.rng, xy, self.ground, self.base_qpos)
         states[kind == 2] = self.starts.fallen(fallen)
         self.physics.state[rows] = states
         self.physics.refresh_sensors(rows)
-        if tilted and (~banked).any():
-            self.starts.lower_onto_feet(own[~banked])
-        self.starts.lift_over_bumps(np.concatenate([quad, own[~banked]]) if not tilted else quad)
+        unbanked = lambda r: np.setdiff1d(r, banked_rows)
+        if tilted and len(unbanked(own)):
+            self.starts.lower_onto_feet(unbanked(own))
+        self.starts.lift_over_bumps(unbanked(np.concatenate([quad, own]) if not tilted else quad))
         self.grace_steps[rows] = 0
         self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)
@@ -492,10 +499,10 @@ class TumblerEnv:
         self.carry_history[rows] = False
         if pick is not None:
             if self.start_bank.targets is not None:  # the recorded policy's targets act through the latency, as at a switch
-                self.targets[own[banked]] = self.start_bank.targets[pick] + self.dr.joint_offset[own[banked], None, :]
+                self.targets[banked_rows] = self.start_bank.targets[pick] + self.dr.joint_offset[banked_rows, None, :]
             if self.start_bank.history is not None:  # and the estimator reads its last frames
-                self.start_history[own[banked]] = self.start_bank.history[pick]
-                self.carry_history[own[banked]] = True
+                self.start_history[banked_rows] = self.start_bank.history[pick]
+                self.carry_history[banked_rows] = True
         self.air_time[rows] = 0.0
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0

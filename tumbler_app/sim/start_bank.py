@@ -1,11 +1,12 @@
 """A bank of recorded physics states to start episodes from.
 
-The quad policy has to take over from the hind and front policies mid-stride.  Static stances
-(even tilted part of the way, see sim/starts.py tilted_biped) are not the states it meets
-then: a walking bipedal policy leaves it moving joints, a swinging body and a foot in the air,
+The quad policy has to take over from the hind and front policies mid-stride, and they from it.
+Static stances (even tilted part of the way, see sim/starts.py tilted_biped) are not the states
+the quad policy meets then: a walking bipedal policy leaves it moving joints, a swinging body and a foot in the air,
 and more training on static starts did not close that gap (docs/decisions.md, "Handover start
 bank").  So we record the states of the bipedal policies walking and start a share of the quad
-episodes from them (the training runs record the bank themselves: learn/handover.py).
+episodes from them; a bipedal run likewise starts a share of its rear-ups from the quad policy's
+walking states (the training runs record the bank themselves: learn/handover.py).
 
 A live switch leaves the previous policy's joint targets acting through the control latency, so a
 banked start carries them too: with the default pose's targets instead, the first 0-20 ms jerk
@@ -37,6 +38,7 @@ class StartBank:
     states: np.ndarray             # (k, nstate)
     targets: np.ndarray | None     # (k, 3, 12) or None: start from the default pose's targets
     history: np.ndarray | None     # (k, m) or None: the history is the first frame repeated
+    modes: tuple = ()              # the modes the states were recorded in
 
 
 def save_start_bank(path: str | os.PathLike, states: np.ndarray, modes: np.ndarray, sources: list[str],
@@ -70,6 +72,7 @@ def load_start_bank(path: str | os.PathLike, nstate: int, history_dim: int) -> S
             states = np.array(data["states"], dtype=np.float64)
             targets, history = (np.array(data[name], dtype=np.float64) if name in data.files else None
                                 for name in ("targets", "history"))
+            modes = tuple(sorted(set(str(m) for m in data["modes"]))) if "modes" in data.files else ()
     except (OSError, ValueError, KeyError) as exc:
         raise StartBankError(f"start bank {path}: not a readable bank file ({exc})") from None
     if states.ndim != 2 or states.shape[1] != nstate or len(states) == 0:
@@ -80,7 +83,7 @@ def load_start_bank(path: str | os.PathLike, nstate: int, history_dim: int) -> S
         raise StartBankError(f"start bank {path}: targets of shape {targets.shape}, need ({len(states)}, 3, 12), finite")
     if history is not None and (history.shape != (len(states), history_dim) or not np.isfinite(history).all()):
         raise StartBankError(f"start bank {path}: history of shape {history.shape}, need ({len(states)}, {history_dim}), finite")
-    return StartBank(states, targets, history)
+    return StartBank(states, targets, history, modes)
 
 
 def draw_bank_states(bank: StartBank, k: int, rng: np.random.Generator, xy: np.ndarray, ground,
