@@ -4,8 +4,9 @@ quad policy walking, for a hind or front run (its rear-ups start from them).
 
 Each policy starts in the quadruped stance (a bipedal one rises), and walks under random
 commands with an occasional small kick; every SNAPSHOT_S while it stands in its mode (no trunk,
-thigh or calf contact so far), its state is kept.  That is the distribution a mode switch meets in the app and
-in `tumbler eval --suite transitions`, recorded with other seeds than the evaluation's.
+thigh or calf contact so far), its state is kept.  That is the distribution a mode switch meets
+in the app and in `tumbler eval --suite transitions`, recorded with other seeds than the
+evaluation's.
 """
 from __future__ import annotations
 
