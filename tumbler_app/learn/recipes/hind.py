@@ -1,9 +1,9 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, then all-levels, shins and rise (shipped), from the
-kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of
-the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
-change what this recipe starts from)."""
+`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride (shipped) and
+switch, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt,
+the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
+hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -41,7 +41,7 @@ SHINS = Stage("shins", 800, init="checkpoints/train/hind-robust-all-levels/model
 # which its ground gave few chances at: about one env in eighteen is on a slope of 18-20 deg.  The
 # rise stage rears up twice as often (5 s episodes, three in four starts on four legs) and puts
 # three times the envs on the uneven and slope tiles (MIXED.types order), from the shins state at
-# 616.  The shipped hind-robust.pt is this stage at 617; its resume state,
+# 616.  hind-robust.pt was this stage at 617 until the stride stage; its resume state,
 # checkpoints/train/hind-robust-rise, stopped at 706 (docs/decisions.md, "More rear-ups").
 RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.pt",
              env=replace(SHINS.env, reset_shares=(0.75, 0.1, 0.15), episode_s=5.0, tile_weights=(1, 1, 3, 3, 3, 1)),
@@ -49,12 +49,21 @@ RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.p
 # hind-robust.pt falls on 8 cm bumps mostly while walking, and the faster it is told to walk the
 # more: 0.8 m/s, the paper's command, is the edge of the hind command range (sim/modes.py), where
 # few envs train.  The stride stage trains vx up to 1 m/s, the authors' range, with one more share
-# of uneven tiles, from the shipped rise state at 617.  In progress.
+# of uneven tiles, from the rise state at 617.  The shipped hind-robust.pt is this stage at 625;
+# its resume state, checkpoints/train/hind-robust-stride, stopped at 648 (docs/decisions.md, "Faster
+# on the bumps").
 STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_617.pt",
                env=replace(RISE.env, tile_weights=(1, 1, 4, 3, 3, 1),
                            command_range=((-1.0, 1.0), *COMMAND_RANGES["hind"][1:])),
                ppo=RISE.ppo)
-ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE)
+# The quad->hind switch fails mostly in the rear-up from the quad policy's own stance, walking or
+# not (docs/decisions.md, "Faster on the bumps"), which the hind runs never start from: the switch
+# stage starts half its four-leg episodes from recorded quad.pt states (sim/start_bank.py), from
+# the stride state at 625.  Not run yet.
+SWITCH = Stage("switch", 500, init="checkpoints/train/hind-robust-stride/model_625.pt",
+               env=replace(STRIDE.env, handover_from=("checkpoints/quad.pt",), bank_share=0.5), ppo=STRIDE.ppo)
+ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
+               SWITCH)
 
 
 def default_config() -> Recipe:
