@@ -59,7 +59,8 @@ STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_61
 # The quad->hind switch fails mostly in the rear-up from the quad policy's own stance, walking or
 # not (docs/decisions.md, "Faster on the bumps"), which the hind runs never start from: the switch
 # stage starts half its four-leg episodes from recorded quad.pt states (sim/start_bank.py), from
-# the stride state at 625.  Not run yet.
+# the stride state at 625.  Not shipped; its resume state, checkpoints/train/hind-robust-switch,
+# stopped at 170.
 SWITCH = Stage("switch", 500, init="checkpoints/train/hind-robust-stride/model_625.pt",
                env=replace(STRIDE.env, handover_from=("checkpoints/quad.pt",), bank_share=0.5), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
