@@ -130,6 +130,30 @@ def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
     assert message in capsys.readouterr().err
 
 
+def test_merge_adds_terrains_to_a_paper_result_measured_the_same_way(tmp_path, capsys):
+    """Two terrains run apart and merged hold the figures of each run; a file measured with other
+    settings is refused before anything runs, and is left as it was."""
+    ckpt = write_untrained_checkpoint(tmp_path, "quad")
+    out = tmp_path / "paper.json"
+    base = ["eval", "--suite", "paper", "--mode", "quad", "--checkpoint", str(ckpt), "--agents", "8", "--steps", "60",
+            "--repeats", "1", "--out", str(tmp_path / "results"), "--json"]
+    assert main([*base, str(tmp_path / "alone.json"), "--terrain", "rough8"]) == 0
+    assert main([*base, str(out), "--terrain", "plane"]) == 0
+    plane = json.loads(out.read_text())["terrains"]["plane"]
+    assert main([*base, str(out), "--terrain", "rough8", "--merge"]) == 0
+    merged = json.loads(out.read_text())
+    alone = json.loads((tmp_path / "alone.json").read_text())["terrains"]["rough8"]
+    assert list(merged["terrains"]) == ["plane", "rough8"]
+    for key in ("success_mean", "causes"):    # (vx traces may hold NaN, which never compares equal)
+        assert merged["terrains"]["plane"][key] == plane[key] and merged["terrains"]["rough8"][key] == alone[key]
+    before = out.read_text()
+    capsys.readouterr()
+    assert main([*base, str(out), "--terrain", "uneven4", "--merge", "--seed", "5"]) == 2
+    assert "measured differently: seed 0 (now 5)" in capsys.readouterr().err and out.read_text() == before
+    assert main([*base, str(tmp_path / "none.json"), "--terrain", "uneven4", "--merge"]) == 2
+    assert "--merge needs the earlier paper result" in capsys.readouterr().err
+
+
 def test_a_fixed_floor_friction_changes_nothing_else_the_randomisation_draws():
     from tumbler_app.sim.rollout import eval_env
     drawn, fixed = eval_env("quad", 8, seed=3, threads=1), eval_env("quad", 8, seed=3, threads=1, floor_friction=1.0)

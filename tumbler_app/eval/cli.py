@@ -39,6 +39,9 @@ def add_eval_args(p) -> None:
     p.add_argument("--out", default="results", help="folder for JSON and PNG plots")
     p.add_argument("--update-card", action="store_true",
                    help="also write the result into the model card beside --checkpoint")
+    p.add_argument("--merge", action="store_true",
+                   help="paper suite: add these terrains to the result already in --json, which must have been "
+                        "measured the same way (checkpoint, agents, steps, repeats, friction, seed)")
 
 
 def _positive(name, value):
@@ -73,6 +76,26 @@ def _paper_friction(text: str | None, suite: str) -> float | None:
         raise ValueError(f"--friction must be a number or 'randomized', got {text!r}") from None
 
 
+def _mergeable(dest: Path, args, friction) -> dict:
+    """The paper result in dest that --merge adds to, checked before anything runs."""
+    if args.suite != "paper":
+        raise ValueError("--merge applies to --suite paper only")
+    try:
+        earlier = json.loads(dest.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"--merge needs the earlier paper result in {dest}: {e}") from None
+    ckpt = args.checkpoint or str(Path(args.checkpoints) / f"{args.mode}.pt")
+    now = {"suite": "paper", "mode": args.mode, "checkpoint": ckpt, "agents": args.agents, "steps": args.steps,
+           "repeats": args.repeats, "floor_friction": "randomized" if friction is None else friction,
+           "seed": args.seed}
+    # results written before the seed was recorded were all measured at the default seed 0
+    differ = [f"{k} {earlier.get(k, 0 if k == 'seed' else None)!r} (now {v!r})" for k, v in now.items()
+              if earlier.get(k, 0 if k == "seed" else None) != v]
+    if differ:
+        raise ValueError(f"--merge: {dest} was measured differently: {', '.join(differ)}")
+    return earlier
+
+
 def run_eval(args) -> int:
     from . import paper, plots, survival
     from ..robot import parse_terrain
@@ -97,6 +120,8 @@ def run_eval(args) -> int:
     terrains = args.terrain or list(paper.PAPER_TERRAINS)
     for t in terrains:
         parse_terrain(t)
+    dest = Path(args.json) if args.json else Path(args.out) / f"{args.suite}_{args.mode}.json"
+    earlier = _mergeable(dest, args, friction) if getattr(args, "merge", False) else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ckpt = args.checkpoint or str(Path(args.checkpoints) / f"{args.mode}.pt")
@@ -126,6 +151,8 @@ def run_eval(args) -> int:
     elif args.suite == "paper":
         result = paper.paper_suite(_load(ckpt, args.mode), args.mode, ckpt, args.agents, args.steps, args.repeats,
                                    terrains, args.seed, friction=friction)
+        if earlier is not None:
+            result["terrains"] = {**earlier["terrains"], **result["terrains"]}
         png = plots.plot_paper(result, out / f"paper_{args.mode}.png")
     elif args.suite == "push":
         runs = [dict(paper.push_suite(_load(ckpt, args.mode), args.mode, args.directions, seed=args.seed),
@@ -145,8 +172,7 @@ def run_eval(args) -> int:
     else:
         result = ablation(args, terrains if args.terrain else ["uneven4", "uneven8"])
         png = plots.plot_ablation(result, out / f"ablation_{args.mode}.png")
-    result["wall_s"] = round(time.time() - t0, 1)
-    dest = Path(args.json) if args.json else out / f"{args.suite}_{args.mode}.json"
+    result["wall_s"] = round(time.time() - t0, 1) + (earlier.get("wall_s", 0.0) if earlier else 0.0)
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(result, indent=1) + "\n")
     if args.update_card:
