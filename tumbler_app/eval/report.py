@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from ..sim.modes import MODE_NAMES
+from .paper import PAPER_TERRAINS
 
 ROOT = Path(__file__).resolve().parents[2]
 BEGIN, END = "<!-- results:begin (tumbler report) -->", "<!-- results:end -->"
@@ -105,7 +106,9 @@ def results_markdown(cards: dict, results: Path) -> str:
     out += ["## Summary", "", readme_table(cards).replace("](checkpoints/", "](../checkpoints/"), ""]
     out += ["## Paper suite", "", "Success (no trunk, hip, thigh or calf contact) at step 1000, walking at "
             "0.8 m/s; mean ± std over the repeats. Bars from the robust-policies issue in brackets.", ""]
-    terrains = _keys(cards, "paper", "terrains")
+    # the suite's own order (cards keep their keys sorted), then any other terrain measured
+    order = {t: i for i, t in enumerate(PAPER_TERRAINS)}
+    terrains = sorted(_keys(cards, "paper", "terrains"), key=lambda t: order.get(t, len(order)))
     out.append("| mode | agents x repeats | floor friction | " + " | ".join(terrains) + " |")
     out.append("| --- | --- | --- | " + " | ".join("---" for _ in terrains) + " |")
     for mode, card in cards.items():
