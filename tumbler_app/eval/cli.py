@@ -89,8 +89,8 @@ def _mergeable(dest: Path, args, friction) -> dict:
            "repeats": args.repeats, "floor_friction": "randomized" if friction is None else friction,
            "seed": args.seed}
     # results written before the seed was recorded were all measured at the default seed 0
-    differ = [f"{k} {earlier.get(k, 0 if k == 'seed' else None)!r} (now {v!r})" for k, v in now.items()
-              if earlier.get(k, 0 if k == "seed" else None) != v]
+    was = {k: earlier.get(k, 0 if k == "seed" else None) for k in now}
+    differ = [f"{k} {was[k]!r} (now {v!r})" for k, v in now.items() if was[k] != v]
     if differ:
         raise ValueError(f"--merge: {dest} was measured differently: {', '.join(differ)}")
     return earlier
@@ -172,7 +172,7 @@ def run_eval(args) -> int:
     else:
         result = ablation(args, terrains if args.terrain else ["uneven4", "uneven8"])
         png = plots.plot_ablation(result, out / f"ablation_{args.mode}.png")
-    result["wall_s"] = round(time.time() - t0, 1) + (earlier.get("wall_s", 0.0) if earlier else 0.0)
+    result["wall_s"] = round(time.time() - t0 + (earlier.get("wall_s", 0.0) if earlier else 0.0), 1)
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(result, indent=1) + "\n")
     if args.update_card:

@@ -61,8 +61,8 @@ def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, 
 def paper_suite(policy, mode: str, checkpoint: str, agents: int = 100, steps: int = 1000, repeats: int = 10,
                 terrains=PAPER_TERRAINS, seed: int = 0, progress=print, friction: float | None = PAPER_FRICTION) -> dict:
     out = {"suite": "paper", "mode": mode, "checkpoint": checkpoint, "agents": agents, "steps": steps,
-           "repeats": repeats, "seed": seed, "command_mps": 0.8, "floor_friction": "randomized" if friction is None else friction,
-           "terrains": {}}
+           "repeats": repeats, "seed": seed, "command_mps": 0.8,
+           "floor_friction": "randomized" if friction is None else friction, "terrains": {}}
     for terrain in terrains:
         runs = []
         for r in range(repeats):
