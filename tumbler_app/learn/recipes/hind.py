@@ -50,8 +50,8 @@ RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.p
 # more: 0.8 m/s, the paper's command, is the edge of the hind command range (sim/modes.py), where
 # few envs train.  The stride stage trains vx up to 1 m/s, the authors' range, with one more share
 # of uneven tiles, from the rise state at 617.  The shipped hind-robust.pt is this stage at 625;
-# its resume state, checkpoints/train/hind-robust-stride, stopped at 648 (docs/decisions.md, "Faster
-# on the bumps").
+# its resume state, checkpoints/train/hind-robust-stride, stopped at 892 (docs/decisions.md, "Faster
+# on the bumps", "The stride stage run on").
 STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_617.pt",
                env=replace(RISE.env, tile_weights=(1, 1, 4, 3, 3, 1),
                            command_range=((-1.0, 1.0), *COMMAND_RANGES["hind"][1:])),
