@@ -76,7 +76,7 @@ def _paper_friction(text: str | None, suite: str) -> float | None:
         raise ValueError(f"--friction must be a number or 'randomized', got {text!r}") from None
 
 
-def _mergeable(dest: Path, args, friction) -> dict:
+def _mergeable(dest: Path, args, ckpt: str, friction) -> dict:
     """The paper result in dest that --merge adds to, checked before anything runs."""
     if args.suite != "paper":
         raise ValueError("--merge applies to --suite paper only")
@@ -84,7 +84,6 @@ def _mergeable(dest: Path, args, friction) -> dict:
         earlier = json.loads(dest.read_text())
     except (OSError, ValueError) as e:
         raise ValueError(f"--merge needs the earlier paper result in {dest}: {e}") from None
-    ckpt = args.checkpoint or str(Path(args.checkpoints) / f"{args.mode}.pt")
     now = {"suite": "paper", "mode": args.mode, "checkpoint": ckpt, "agents": args.agents, "steps": args.steps,
            "repeats": args.repeats, "floor_friction": "randomized" if friction is None else friction,
            "seed": args.seed}
@@ -120,11 +119,11 @@ def run_eval(args) -> int:
     terrains = args.terrain or list(paper.PAPER_TERRAINS)
     for t in terrains:
         parse_terrain(t)
+    ckpt = args.checkpoint or str(Path(args.checkpoints) / f"{args.mode}.pt")
     dest = Path(args.json) if args.json else Path(args.out) / f"{args.suite}_{args.mode}.json"
-    earlier = _mergeable(dest, args, friction) if getattr(args, "merge", False) else None
+    earlier = _mergeable(dest, args, ckpt, friction) if getattr(args, "merge", False) else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    ckpt = args.checkpoint or str(Path(args.checkpoints) / f"{args.mode}.pt")
     t0 = time.time()
     png = None
     if args.suite == "survival":

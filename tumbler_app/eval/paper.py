@@ -31,19 +31,18 @@ def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, 
     cmd = np.zeros((agents, 3))
     cmd[:, 0] = command
     vx = []
-    moving = [t * CONTROL_DT >= (settle_s if mode != "quad" else 0.0) for t in range(steps)]
+    settle = int(round(settle_s / CONTROL_DT)) if mode != "quad" else 0   # the step the command starts
     for t in range(steps):
-        env.set_commands(np.arange(agents), cmd if moving[t] else cmd * 0)
+        env.set_commands(np.arange(agents), cmd if t >= settle else cmd * 0)
         q = run.step()
         track.update(q, t)
-        if moving[t]:
+        if t >= settle:
             vx.append(np.where(track.failed, np.nan, q["v_heading"][:, 0]))
         if track.failed.all():      # the steps left would change no figure: every agent has failed
             break
     env.close()
-    vx += [np.full(agents, np.nan)] * (sum(moving) - len(vx))
+    vx += [np.full(agents, np.nan)] * (max(steps - settle, 0) - len(vx))
     failed = track.failed_step >= 0
-    settle = int(round(settle_s / CONTROL_DT)) if mode != "quad" else 0
     # what blocks the bar: which bodies touched first, and how many fell before the command
     touched = track.failed_bodies[failed].sum(axis=0)
     causes = {"failed": int(failed.sum()), "before_command": int((failed & (track.failed_step < settle)).sum()),
