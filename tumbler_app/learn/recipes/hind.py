@@ -1,9 +1,9 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride (shipped) and
-switch, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt,
-the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
-hind.pt does not change what this recipe starts from)."""
+`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride (shipped),
+switch and bumps, from the kept resume state of the flat-ground hind policy
+(checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
+kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -63,8 +63,14 @@ STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_61
 # stopped at 170.
 SWITCH = Stage("switch", 500, init="checkpoints/train/hind-robust-stride/model_625.pt",
                env=replace(STRIDE.env, handover_from=("checkpoints/quad.pt",), bank_share=0.5), ppo=STRIDE.ppo)
+# hind-robust.pt's falls on 8 cm bumps are nearly all a rear calf touching first, and the stride
+# stage's uneven curriculum stopped rising (docs/decisions.md, "The stride stage run on"): the bumps
+# stage puts twice the envs on the uneven tiles and one more share uphill, and doubles the
+# shin-clearance weight, from the stride state at 625.  Not shipped; in progress.
+BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
+              env=replace(STRIDE.env, tile_weights=(1, 1, 8, 4, 3, 1), shin_clearance=4.0), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH)
+               SWITCH, BUMPS)
 
 
 def default_config() -> Recipe:
