@@ -474,9 +474,12 @@ class TumblerEnv:
         # a bank replaces a share of the starts of the mode it was recorded in: the bipedal ones
         # of a quad env, the quadruped ones of a hind or front env
         pool = own if self.mode.name == "quad" else quad
-        banked_rows, pick = pool[:0], None
+        banked, pick = np.zeros(len(pool), bool), None
         if self.start_bank is not None:     # drawn only with a bank: runs without keep their random stream
-            banked_rows = pool[self.rng.random(len(pool)) < cfg.start_bank_share]
+            banked = self.rng.random(len(pool)) < cfg.start_bank_share
+        banked_rows = pool[banked]
+        # the starts drawn here, not from the bank, are the ones to set on their feet
+        quad_free, own_free = (quad, pool[~banked]) if self.mode.name == "quad" else (pool[~banked], own)
         states[kind == 1] = own_states
         if len(banked_rows):
             xy, _ = self.starts.spawn_xy_yaw(banked_rows)
@@ -485,10 +488,9 @@ class TumblerEnv:
         states[kind == 2] = self.starts.fallen(fallen)
         self.physics.state[rows] = states
         self.physics.refresh_sensors(rows)
-        unbanked = lambda r: np.setdiff1d(r, banked_rows)
-        if tilted and len(unbanked(own)):
-            self.starts.lower_onto_feet(unbanked(own))
-        self.starts.lift_over_bumps(unbanked(np.concatenate([quad, own]) if not tilted else quad))
+        if tilted and len(own_free):
+            self.starts.lower_onto_feet(own_free)
+        self.starts.lift_over_bumps(np.concatenate([quad_free, own_free]) if not tilted else quad_free)
         self.grace_steps[rows] = 0
         self.has_stood[rows] = False
         self.grace_steps[fallen] = int(cfg.fallen_grace_s / CONTROL_DT)
