@@ -66,7 +66,8 @@ SWITCH = Stage("switch", 500, init="checkpoints/train/hind-robust-stride/model_6
 # hind-robust.pt's falls on 8 cm bumps are nearly all a rear calf touching first, and the stride
 # stage's uneven curriculum stopped rising (docs/decisions.md, "The stride stage run on"): the bumps
 # stage puts twice the envs on the uneven tiles and one more share uphill, and doubles the
-# shin-clearance weight, from the stride state at 625.  Not shipped; in progress.
+# shin-clearance weight, from the stride state at 625.  Not shipped; its resume state,
+# checkpoints/train/hind-robust-bumps, stopped at 640 (docs/decisions.md, "The bumps stage").
 BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=(1, 1, 8, 4, 3, 1), shin_clearance=4.0), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
