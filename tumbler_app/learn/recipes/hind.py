@@ -1,7 +1,7 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride (shipped),
-switch and bumps, from the kept resume state of the flat-ground hind policy
+switch, bumps and clearance, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -70,8 +70,13 @@ SWITCH = Stage("switch", 500, init="checkpoints/train/hind-robust-stride/model_6
 # checkpoints/train/hind-robust-bumps, stopped at 640 (docs/decisions.md, "The bumps stage").
 BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=(1, 1, 8, 4, 3, 1), shin_clearance=4.0), ppo=STRIDE.ppo)
+# The bumps stage changed its tiles and its shin weight at once; the clearance stage keeps the
+# stride stage's tiles with the bumps stage's shin weight, from the stride state at 625, to tell
+# the two apart.  Not shipped; in progress.
+CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
+                  env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS)
+               SWITCH, BUMPS, CLEARANCE)
 
 
 def default_config() -> Recipe:
