@@ -72,7 +72,8 @@ BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_62
               env=replace(STRIDE.env, tile_weights=(1, 1, 8, 4, 3, 1), shin_clearance=4.0), ppo=STRIDE.ppo)
 # The bumps stage changed its tiles and its shin weight at once; the clearance stage keeps the
 # stride stage's tiles with the bumps stage's shin weight, from the stride state at 625, to tell
-# the two apart.  Not shipped; in progress.
+# the two apart.  Not shipped; its resume state, checkpoints/train/hind-robust-clearance, stopped at
+# 155 (docs/decisions.md, "The bumps stage").
 CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
                   env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
