@@ -1,7 +1,7 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride (shipped),
-switch, bumps and clearance, from the kept resume state of the flat-ground hind policy
+switch, bumps, clearance and tiles, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -76,8 +76,12 @@ BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_62
 # 155 (docs/decisions.md, "The bumps stage").
 CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
                   env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
+# The other half of that split: the bumps stage's tiles with the stride stage's shin weight, from
+# the stride state at 625.  Not shipped; in progress.
+TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
+              env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE)
+               SWITCH, BUMPS, CLEARANCE, TILES)
 
 
 def default_config() -> Recipe:
