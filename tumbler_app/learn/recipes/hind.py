@@ -77,7 +77,8 @@ BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_62
 CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
                   env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
 # The other half of that split: the bumps stage's tiles with the stride stage's shin weight, from
-# the stride state at 625.  Not shipped; in progress.
+# the stride state at 625.  Not shipped; its resume state, checkpoints/train/hind-robust-tiles,
+# stopped at 778, with model_700 kept (docs/decisions.md, "The tiles stage").
 TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
