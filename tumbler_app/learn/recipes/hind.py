@@ -1,7 +1,7 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride (shipped),
-switch, bumps, clearance and tiles, from the kept resume state of the flat-ground hind policy
+`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch,
+bumps, clearance and tiles (shipped), from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -49,8 +49,8 @@ RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.p
 # hind-robust.pt falls on 8 cm bumps mostly while walking, and the faster it is told to walk the
 # more: 0.8 m/s, the paper's command, is the edge of the hind command range (sim/modes.py), where
 # few envs train.  The stride stage trains vx up to 1 m/s, the authors' range, with one more share
-# of uneven tiles, from the rise state at 617.  The shipped hind-robust.pt is this stage at 625;
-# its resume state, checkpoints/train/hind-robust-stride, stopped at 892 (docs/decisions.md, "Faster
+# of uneven tiles, from the rise state at 617.  hind-robust.pt was this stage at 625 until the tiles
+# stage; its resume state, checkpoints/train/hind-robust-stride, stopped at 892 (docs/decisions.md, "Faster
 # on the bumps", "The stride stage run on").
 STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_617.pt",
                env=replace(RISE.env, tile_weights=(1, 1, 4, 3, 3, 1),
@@ -77,8 +77,8 @@ BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_62
 CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
                   env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
 # The other half of that split: the bumps stage's tiles with the stride stage's shin weight, from
-# the stride state at 625.  Not shipped; its resume state, checkpoints/train/hind-robust-tiles,
-# stopped at 778, with model_700 kept (docs/decisions.md, "The tiles stage").
+# the stride state at 625.  The shipped hind-robust.pt is this stage at 778; its resume state,
+# checkpoints/train/hind-robust-tiles, stopped there, with model_700 kept (docs/decisions.md, "The tiles stage").
 TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
