@@ -111,10 +111,12 @@ def results_markdown(cards: dict, results: Path) -> str:
     terrains = sorted(_keys(cards, "paper", "terrains"), key=lambda t: order.get(t, len(order)))
     out.append("| mode | agents x repeats | floor friction | " + " | ".join(terrains) + " |")
     out.append("| --- | --- | --- | " + " | ".join("---" for _ in terrains) + " |")
+    speeds = []
     for mode, card in cards.items():
         paper = card.get("eval", {}).get("paper")
         if not paper:
             continue
+        speeds.append(f"| {mode} | " + " | ".join(_f(paper["terrains"].get(t, {}).get("vx_mean")) for t in terrains) + " |")
         cells = []
         for t in terrains:
             r = paper["terrains"].get(t)
@@ -130,11 +132,7 @@ def results_markdown(cards: dict, results: Path) -> str:
         out.append(f"| {mode} | {paper['agents']} x {paper['repeats']} | {friction} | " + " | ".join(cells) + " |")
     # a policy that walks slower than told survives the bumps more often, so success needs the speed beside it
     out += ["", "Mean forward speed (m/s) of the agents still standing, from the command's start (commanded 0.8):", "",
-            "| mode | " + " | ".join(terrains) + " |", "| --- | " + " | ".join("---" for _ in terrains) + " |"]
-    for mode, card in cards.items():
-        paper = card.get("eval", {}).get("paper")
-        if paper:
-            out.append(f"| {mode} | " + " | ".join(_f(paper["terrains"].get(t, {}).get("vx_mean")) for t in terrains) + " |")
+            "| mode | " + " | ".join(terrains) + " |", "| --- | " + " | ".join("---" for _ in terrains) + " |", *speeds]
     out += ["", "## Robustness", "", "One change at a time on flat ground, 20 s, random commands in the "
             "mode's range, two 0.5 m/s kicks; upright rate (bar 0.90) and mean forward-speed error (m/s).", ""]
     conds = _keys(cards, "robustness", "conditions")

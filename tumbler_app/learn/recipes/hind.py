@@ -49,9 +49,9 @@ RISE = Stage("rise", 1000, init="checkpoints/train/hind-robust-shins/model_616.p
 # hind-robust.pt falls on 8 cm bumps mostly while walking, and the faster it is told to walk the
 # more: 0.8 m/s, the paper's command, is the edge of the hind command range (sim/modes.py), where
 # few envs train.  The stride stage trains vx up to 1 m/s, the authors' range, with one more share
-# of uneven tiles, from the rise state at 617.  hind-robust.pt was this stage at 625 until the tiles
-# stage; its resume state, checkpoints/train/hind-robust-stride, stopped at 892 (docs/decisions.md, "Faster
-# on the bumps", "The stride stage run on").
+# of uneven tiles, from the rise state at 617.  hind-robust.pt was this stage at 625 until the
+# tiles stage; its resume state, checkpoints/train/hind-robust-stride, stopped at 892
+# (docs/decisions.md, "Faster on the bumps", "The stride stage run on").
 STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_617.pt",
                env=replace(RISE.env, tile_weights=(1, 1, 4, 3, 3, 1),
                            command_range=((-1.0, 1.0), *COMMAND_RANGES["hind"][1:])),
@@ -78,7 +78,8 @@ CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/
                   env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
 # The other half of that split: the bumps stage's tiles with the stride stage's shin weight, from
 # the stride state at 625.  The shipped hind-robust.pt is this stage at 778; its resume state,
-# checkpoints/train/hind-robust-tiles, stopped there, with model_700 kept (docs/decisions.md, "The tiles stage").
+# checkpoints/train/hind-robust-tiles, stopped there, with model_700 kept (docs/decisions.md,
+# "The tiles stage").
 TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
