@@ -51,6 +51,24 @@ def test_mixed_slope_tiles_reach_20_degrees_at_the_top_level():
         assert np.ptp(ground(first[0] + np.linspace(-2, 2, 9), np.full(9, first[1]))) < 1e-9   # level 0 is flat
 
 
+def test_mixed_uneven_tiles_take_the_stage_amplitude_range():
+    def amplitude(env, level):
+        centre = MIXED.tile_centre(level, MIXED.types.index("uneven"))
+        x, y = np.meshgrid(centre[0] + np.linspace(-2, 2, 41), centre[1] + np.linspace(-2, 2, 41))
+        return np.abs(env.ground(x, y)).max()
+
+    cfg = dict(mode="hind", num_envs=2, terrain="mixed", threads=1, curriculum_init_level=0)
+    default, taller = (TumblerEnv(EnvConfig(**cfg, uneven_cm=u)) for u in (None, (1.0, 12.0)))
+    # the paper's 5 mm steps: the largest height drawn on a tile is its amplitude, to the step
+    assert amplitude(default, MIXED.levels - 1) == pytest.approx(0.08, abs=0.005)
+    assert amplitude(taller, MIXED.levels - 1) == pytest.approx(0.12, abs=0.005)
+    assert amplitude(taller, 0) == pytest.approx(0.01, abs=0.005)
+    for terrain, bad, match in (("uneven8", (1.0, 12.0), "uneven_cm sets the mixed ground"),
+                                ("mixed", (8.0, 4.0), "0 < lo <= hi"), ("mixed", (1.0, 30.0), "0 < lo <= hi")):
+        with pytest.raises(ValueError, match=match):
+            EnvConfig(mode="hind", terrain=terrain, uneven_cm=bad).validate()
+
+
 def test_curriculum_moves_levels_and_keeps_its_state():
     rng = np.random.default_rng(0)
     cur = TerrainCurriculum(14, rng, max_init_level=0)

@@ -7,7 +7,7 @@ apart), built here from a seed, so the MuJoCo geom and `GroundHeight` read the s
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -27,11 +27,13 @@ HEIGHTFIELD_KINDS = ("uneven", "rough", "hills", "mixed")
 @dataclass(frozen=True)
 class TerrainSpec:
     """kind: plane | slope | uneven | rough | hills | soft | mixed; slope_deg for slopes,
-    amplitude_m for uneven, rough and hills."""
+    amplitude_m for uneven, rough and hills; uneven_cm for mixed (the uneven tiles' amplitude at
+    the lowest and the top level; None: MixedLayout's)."""
     kind: str
     slope_deg: float = 0.0
     amplitude_m: float = 0.0
     seed: int = 0
+    uneven_cm: tuple | None = None
 
 
 def _amplitude(name: str, prefix: str) -> float | None:
@@ -166,8 +168,9 @@ def ground_grid(terrain: TerrainSpec) -> tuple[np.ndarray, float, float] | None:
     """(heights, half extent x, half extent y) of a heightfield ground; None for analytic ones."""
     rng = np.random.default_rng(terrain.seed)
     if terrain.kind == "mixed":
-        hx, hy = MIXED.half_extent
-        return MIXED.heights(rng), hx, hy
+        layout = MIXED if terrain.uneven_cm is None else replace(MIXED, uneven_cm=tuple(terrain.uneven_cm))
+        hx, hy = layout.half_extent
+        return layout.heights(rng), hx, hy
     n = int(round(2 * HFIELD_SIZE_M / HFIELD_SPACING_M)) + 1
     if terrain.kind == "uneven":
         return paper_uneven((n, n), terrain.amplitude_m, rng), HFIELD_SIZE_M, HFIELD_SIZE_M

@@ -83,6 +83,8 @@ class EnvConfig:
     floor_friction: float | None = None    # every env's floor friction, in place of the drawn or nominal one
     tile_weights: tuple | None = None      # mixed terrain: envs per tile type, in MIXED.types order;
                                            # None: sim/curriculum.py TILE_WEIGHTS
+    uneven_cm: tuple | None = None         # mixed terrain: uneven amplitude (cm) at the lowest and the
+                                           # top level; None: robot/terrain.py MIXED's
 
     def validate(self) -> None:
         get_mode(self.mode)
@@ -120,6 +122,12 @@ class EnvConfig:
                     or sum(w) == 0):
                 raise ValueError(f"tile_weights must be {len(MIXED.types)} non-negative integers, not all 0, "
                                  f"one per tile type ({', '.join(MIXED.types)}); got {w}")
+        if self.uneven_cm is not None:
+            if parse_terrain(self.terrain).kind != "mixed":
+                raise ValueError(f"uneven_cm sets the mixed ground's uneven tiles; terrain is {self.terrain!r}")
+            lo, hi = self.uneven_cm
+            if not 0.0 < lo <= hi <= 20.0:
+                raise ValueError(f"uneven_cm must satisfy 0 < lo <= hi <= 20, got {self.uneven_cm}")
         scales_for(self.mode, self.ablation, self.righting, self.shin_clearance)
 
 
@@ -140,7 +148,7 @@ class TumblerEnv:
         self.mode = get_mode(cfg.mode)
         self.num_envs = n = cfg.num_envs
         self.rng = np.random.default_rng(cfg.seed)
-        terrain = parse_terrain(cfg.terrain, seed=cfg.seed)
+        terrain = replace(parse_terrain(cfg.terrain, seed=cfg.seed), uneven_cm=cfg.uneven_cm)
         self.model = build_model(terrain)
         self.ground = GroundHeight(terrain, self.model)
         self.terrain = terrain

@@ -32,6 +32,7 @@ class EnvStage:
     curriculum_keep_after: float | None = None
     tile_weights: tuple | None = None
     command_range: tuple | None = None
+    uneven_cm: tuple | None = None
 
 
 @dataclass(frozen=True)

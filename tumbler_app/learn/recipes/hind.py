@@ -1,9 +1,9 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch,
-bumps, clearance and tiles (shipped), from the kept resume state of the flat-ground hind policy
-(checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
-kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
+bumps, clearance, tiles (shipped) and taller, from the kept resume state of the flat-ground hind
+policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
+recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -82,8 +82,15 @@ CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/
 # "The tiles stage").
 TILES = Stage("tiles", 1600, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
+# The tiles stage's uneven tiles stopped being hard: their mean level sat at 6.2-6.5 of 9 from
+# iteration 100 on, near the 6.0 of envs that survive every episode (sim/curriculum.py sends a pass
+# of the top level to a random level), and 8 cm, the paper's uneven8, is only the top level.  The
+# taller stage runs the uneven tiles from 1 to 12 cm, so 8 cm is a middle level, from the tiles
+# state at 778.  In progress.
+TALLER = Stage("taller", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
+               env=replace(TILES.env, uneven_cm=(1.0, 12.0)), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER)
 
 
 def default_config() -> Recipe:
