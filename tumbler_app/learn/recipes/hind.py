@@ -80,7 +80,7 @@ CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/
 # the stride state at 625.  The shipped hind-robust.pt is this stage at 778; its resume state,
 # checkpoints/train/hind-robust-tiles, stopped there, with model_700 kept (docs/decisions.md,
 # "The tiles stage").
-TILES = Stage("tiles", 1600, init="checkpoints/train/hind-robust-stride/model_625.pt",
+TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
 # The tiles stage's uneven tiles stopped being hard: their mean level sat at 6.2-6.5 of 9 from
 # iteration 100 on, near the 6.0 of envs that survive every episode (sim/curriculum.py sends a pass
