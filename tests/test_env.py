@@ -535,3 +535,33 @@ def test_hind_stance_starts_on_uneven_ground_stand_on_their_hind_feet():
     hind = q["feet_height"][:, 2:]
     assert q["limb_contacts"].sum() == 0 and not q["trunk_contact"].any()
     assert (hind > 0.0).all() and (hind.min(axis=1) < 0.15).all()   # on the plane: up to 0.08
+
+
+def test_swing_height_penalises_a_low_step_at_touchdown():
+    """Dropped from a few cm, each foot's first touchdown costs w * (1 - peak / 0.10)^2 with the
+    peak its height at the drop (it only falls); dropped from high enough, every peak clears 10 cm
+    and the touchdowns cost nothing."""
+    from tumbler_app.rewards import SWING_HEIGHT_M
+
+    def drop(dz):
+        env = make(mode="quad", num_envs=4, reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False,
+                   noise=False, swing_height=10.0)
+        rows = np.arange(4)
+        env.set_commands(rows, np.tile([0.5, 0.0, 0.0], (4, 1)))
+        env.starts._raise(rows, np.full(4, dz))
+        h0 = env._measure()["feet_height"]
+        touched = np.zeros((4, 4), bool)
+        paid, expected = 0.0, 0.0
+        while not touched.all():
+            _, _, _, ex = env.step(torch.zeros(4, 12))
+            first = env.last_contact & ~touched     # each foot's first touchdown after the drop
+            touched |= env.last_contact
+            paid += ex["log"]["/reward/swing_height"]
+            expected += -10.0 * 0.02 * ((1 - h0 / SWING_HEIGHT_M).clip(0) ** 2 * first).sum(axis=1).mean()
+        return paid, expected, h0
+
+    paid, expected, h0 = drop(0.03)
+    assert (h0 < SWING_HEIGHT_M).any() and paid < 0
+    assert paid == pytest.approx(expected, rel=0.1)
+    paid, _, h0 = drop(0.10)
+    assert (h0 > SWING_HEIGHT_M).all() and paid == 0.0

@@ -11,7 +11,7 @@ def inputs(b=2, **kw):
                 prev_action=np.zeros((b, 12)), q_dev=np.zeros((b, 12)), up_cos=np.ones(b),
                 base_height=np.full(b, 0.55), target_height=0.55, feet_force=np.zeros((b, 4)),
                 feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
-                air_time=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
+                air_time=np.zeros((b, 4)), swing_peak=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
                 collisions=np.zeros(b), shin_clearance=np.full((b, 4), 0.1), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
                 gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b))
     base.update(kw)
@@ -61,6 +61,10 @@ def test_quad_has_no_lifting_terms_and_ablations_drop_groups():
     assert R.scales_for("hind", shin_weight=2.0)["shin_clearance"] == -2.0
     with pytest.raises(ValueError, match="shin"):
         R.scales_for("hind", shin_weight=-1.0)
+    assert "swing_height" not in R.scales_for("hind")
+    assert R.scales_for("hind", swing_weight=20.0)["swing_height"] == -20.0
+    with pytest.raises(ValueError, match="swing"):
+        R.scales_for("hind", swing_weight=-1.0)
     assert set(R.TERMS) == {t for g in R.GROUPS.values() for t in g}
 
 
@@ -136,6 +140,14 @@ TERM_CASES = [
                            first_contact=np.array([[True, True, False, False], [False, False, False, False]]),
                            air_time=np.array([[0.35, 0.25, 0.0, 0.0], [0.4, 0.4, 0.4, 0.4]])),
      [0.1, 0.0]),
+    # stance feet touching down after a swing that peaked under 10 cm: (1 - peak / 0.10)^2 each, only
+    # while moving; a lifted foot's touchdown and a swing over the height cost nothing
+    ("swing_height", dict(command=np.array([[0.5, 0, 0], [0.5, 0, 0]]),
+                          first_contact=np.array([[True, False, True, True], [False, False, True, False]]),
+                          swing_peak=np.array([[0.0, 0.0, 0.05, 0.08], [0.0, 0.0, 0.14, 0.02]])),
+     [0.25 + 0.04, 0.0]),
+    ("swing_height", dict(command=np.zeros((2, 3)), first_contact=np.ones((2, 4), bool),
+                          swing_peak=np.zeros((2, 4))), [0.0, 0.0]),
     ("base_height", dict(base_height=np.array([0.45, 0.6])), [0.01, 0.0025]),
     ("standing_tall", dict(base_height=np.array([0.45, 0.55])), [E(-1.0), 1.0]),
     ("standing_tall", dict(base_height=np.array([0.75, 0.35])), [E(-4.0), E(-4.0)]),

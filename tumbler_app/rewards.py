@@ -20,6 +20,9 @@ TRACKING_SIGMA = {"quad": 0.25, "hind": 0.1, "front": 0.1}
 AIR_TIME_TARGET = {"quad": 0.25, "hind": 0.3, "front": 0.3}
 # a shin closer than this to the ground is penalised (it is 3.8 cm on a vertical shin over flat ground)
 SHIN_CLEARANCE_M = 0.03
+# a stance foot's swing should lift its centre this high above the ground beneath (MuJoCo
+# Playground's Go1 joystick, `max_foot_height`); the foot sphere's radius is 2.3 cm
+SWING_HEIGHT_M = 0.10
 
 
 @dataclass
@@ -40,6 +43,7 @@ class RewardInputs:
     feet_contact: np.ndarray   # (B, 4) bool
     first_contact: np.ndarray  # (B, 4) bool, touched down this step
     air_time: np.ndarray       # (B, 4) seconds in the air before this step's touchdown
+    swing_peak: np.ndarray     # (B, 4) highest foot centre above the ground in the swing before this step
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
     shin_clearance: np.ndarray | None  # (B, 4) least height of each calf capsule above the ground (m)
@@ -121,6 +125,14 @@ def feet_air_time(s):
     return gain * _moving(s)
 
 
+def swing_height(s):
+    """Squared shortfall of each swing's peak below SWING_HEIGHT_M, at the stance feet's
+    touchdown while a speed is commanded: one-sided, unlike Playground's `feet_height`, so a
+    higher step over a bump costs nothing."""
+    short = np.clip(1.0 - s.swing_peak / SWING_HEIGHT_M, 0.0, 1.0)
+    return ((short ** 2) * s.first_contact * ~s.lifted).sum(axis=1) * _moving(s)
+
+
 def base_height(s):
     return (s.base_height - s.target_height) ** 2
 
@@ -177,15 +189,15 @@ SHAPING = ("righting",)
 
 TERMS = {f.__name__: f for f in (
     tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, lin_vel_up, ang_vel_tilt, action_rate,
-    joint_deviation, orientation, lifted_foot_force, feet_air_time, base_height, standing_tall, single_support,
-    vhip_angle, vhip_acceleration, cart_table_handle, righting)}
+    joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, base_height, standing_tall,
+    single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
     "r2": ("collision", "shin_clearance"),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
-    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "base_height", "standing_tall", "single_support",
-           "righting"),
+    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "base_height", "standing_tall",
+           "single_support", "righting"),
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
 
@@ -214,18 +226,22 @@ _QUAD = {**{k: v for k, v in _BIPED.items() if k not in ("lifted_foot_force", "s
 SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 
-def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, shin_weight: float = 0.0) -> dict:
+def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, shin_weight: float = 0.0,
+               swing_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping and the shin-clearance penalty added at their weights (opt-in, so the tables
-    stay the ones the recipes' earlier stages trained with)."""
+    righting shaping and the shin-clearance and swing-height penalties added at their weights
+    (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
     table = dict(SCALES[mode])
-    for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight)):
+    for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight),
+                         ("swing height", swing_weight)):
         if weight < 0:
             raise ValueError(f"{name} weight must be >= 0, got {weight}")
     if righting_weight > 0:
         table["righting"] = righting_weight
     if shin_weight > 0:
         table["shin_clearance"] = -shin_weight
+    if swing_weight > 0:
+        table["swing_height"] = -swing_weight
     if ablation in ("no-r3", "no-r5"):
         for term in GROUPS[ablation[3:]]:
             table.pop(term, None)

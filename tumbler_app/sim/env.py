@@ -77,6 +77,7 @@ class EnvConfig:
     fallen_grace_s: float = 4.0            # fallen starts may touch the ground this long
     righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
     shin_clearance: float = 0.0            # weight of the shin-clearance penalty (rewards.shin_clearance); 0: off
+    swing_height: float = 0.0              # weight of the swing-height penalty (rewards.swing_height); 0: off
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
@@ -128,7 +129,7 @@ class EnvConfig:
             lo, hi = self.uneven_cm
             if not 0.0 < lo <= hi <= 20.0:
                 raise ValueError(f"uneven_cm must satisfy 0 < lo <= hi <= 20, got {self.uneven_cm}")
-        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance)
+        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance, self.swing_height)
 
 
 class TumblerEnv:
@@ -181,7 +182,7 @@ class TumblerEnv:
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         if cfg.floor_friction is not None and ranges is None:
             self.dr.fix_floor_friction(cfg.floor_friction)
-        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance)
+        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height)
         self.q_default = np.array(names.DEFAULT_POSE)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))
         self._episode_length = np.zeros(n, dtype=np.int64)
@@ -200,6 +201,7 @@ class TumblerEnv:
         self.push_timer = np.zeros(n)
         self.last_push = np.zeros((n, 2))
         self.air_time = np.zeros((n, 4))
+        self.swing_peak = np.zeros((n, 4))          # highest foot centre above the ground since lift-off
         self.last_contact = np.zeros((n, 4), dtype=bool)
         self.grace_steps = np.zeros(n, dtype=np.int64)
         self.has_stood = np.zeros(n, dtype=bool)     # stood in the mode's stance this episode
@@ -413,9 +415,11 @@ class TumblerEnv:
     def _reward_inputs(self, q: dict) -> RewardInputs:
         contact = q["feet_contact"]
         first = contact & ~self.last_contact
-        air = self.air_time.copy()
+        air, peak = self.air_time.copy(), self.swing_peak.copy()
         self.air_time += CONTROL_DT
         self.air_time[contact] = 0.0
+        np.maximum(self.swing_peak, q["feet_height"], out=self.swing_peak)
+        self.swing_peak[contact] = 0.0
         self.last_contact = contact
         return RewardInputs(
             mode=self.mode.name, command=self.commands, vel_heading=q["v_heading"], yaw_rate=q["w_world"][:, 2],
@@ -423,7 +427,7 @@ class TumblerEnv:
             action=self.actions, prev_action=self.prev_actions, q_dev=q["q"] - self.q_default,
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
-            lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
+            swing_peak=peak, lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
             theta=q["theta"], pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
             prev_roll_potential=self.roll_potential)
 
@@ -514,6 +518,7 @@ class TumblerEnv:
                 self.start_history[banked_rows] = self.start_bank.history[pick]
                 self.carry_history[banked_rows] = True
         self.air_time[rows] = 0.0
+        self.swing_peak[rows] = 0.0
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0
         self._resample_commands(rows)

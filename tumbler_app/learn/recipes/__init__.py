@@ -27,6 +27,7 @@ class EnvStage:
     bank_share: float | None = None
     righting: float | None = None
     shin_clearance: float | None = None
+    swing_height: float | None = None
     episode_s: float | None = None
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None

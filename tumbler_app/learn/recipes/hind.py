@@ -1,8 +1,8 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch,
-bumps, clearance, tiles (shipped) and taller, from the kept resume state of the flat-ground hind
-policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
+bumps, clearance, tiles (shipped), taller and swing, from the kept resume state of the flat-ground
+hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
 recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
@@ -86,11 +86,18 @@ TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_62
 # iteration 100 on, near the 6.0 of envs that survive every episode (sim/curriculum.py sends a pass
 # of the top level to a random level), and 8 cm, the paper's uneven8, is only the top level.  The
 # taller stage runs the uneven tiles from 1 to 12 cm, so 8 cm is a middle level, from the tiles
-# state at 778.  In progress.
+# state at 778.  Not shipped; its run went to about 550 and was lost with its machine, so it has no
+# resume state (docs/decisions.md, "The taller stage").
 TALLER = Stage("taller", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
                env=replace(TILES.env, uneven_cm=(1.0, 12.0)), ppo=TILES.ppo)
+# hind-robust.pt's swinging feet peak 2.2 cm above the ground at the median (sphere bottom; 4.5 cm
+# at its centre), low for 8 cm bumps on a blind robot: the swing stage adds the swing-height
+# penalty (rewards.swing_height) on the tiles stage's ground, from the tiles state at 778.
+# In progress.
+SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
+              env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING)
 
 
 def default_config() -> Recipe:
