@@ -92,8 +92,9 @@ TALLER = Stage("taller", 1000, init="checkpoints/train/hind-robust-tiles/model_7
                env=replace(TILES.env, uneven_cm=(1.0, 12.0)), ppo=TILES.ppo)
 # hind-robust.pt's swinging feet peak 2.2 cm above the ground at the median (sphere bottom; 4.5 cm
 # at its centre), low for 8 cm bumps on a blind robot: the swing stage adds the swing-height
-# penalty (rewards.swing_height) on the tiles stage's ground, from the tiles state at 778.
-# In progress.
+# penalty (rewards.swing_height) on the tiles stage's ground, from the tiles state at 778.  Not
+# shipped; its resume state, checkpoints/train/hind-robust-swing, stopped at 358, with model_102
+# kept (docs/decisions.md, "The swing stage").
 SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
               env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
