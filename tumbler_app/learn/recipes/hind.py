@@ -82,19 +82,18 @@ CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/
 # "The tiles stage").
 TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
-# The tiles stage's uneven tiles stopped being hard: their mean level sat at 6.2-6.5 of 9 from
-# iteration 100 on, near the 6.0 of envs that survive every episode (sim/curriculum.py sends a pass
-# of the top level to a random level), and 8 cm, the paper's uneven8, is only the top level.  The
-# taller stage runs the uneven tiles from 1 to 12 cm, so 8 cm is a middle level, from the tiles
-# state at 778.  Not shipped; its run went to about 550 and was lost with its machine, so it has no
-# resume state (docs/decisions.md, "The taller stage").
+# The tiles stage's uneven tiles stopped being hard: their curriculum level sat near where envs
+# that pass every episode settle, and 8 cm, the paper's uneven8, is only the top level.  The taller
+# stage runs the uneven tiles from 1 to 12 cm, so 8 cm is a middle level, from the tiles state at
+# 778.  Not shipped; its run was lost with its machine, so it has no resume state
+# (docs/decisions.md, "The taller stage").
 TALLER = Stage("taller", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
                env=replace(TILES.env, uneven_cm=(1.0, 12.0)), ppo=TILES.ppo)
-# hind-robust.pt's swinging feet peak 2.2 cm above the ground at the median (sphere bottom; 4.5 cm
-# at its centre), low for 8 cm bumps on a blind robot: the swing stage adds the swing-height
-# penalty (rewards.swing_height) on the tiles stage's ground, from the tiles state at 778.  Not
-# shipped; its resume state, checkpoints/train/hind-robust-swing, stopped at 358, with model_102
-# kept (docs/decisions.md, "The swing stage").
+# hind-robust.pt's falls on the bumps begin at a rear calf, and its swinging feet stay low for 8 cm
+# bumps on a blind robot: the swing stage adds the swing-height penalty (rewards.swing_height) on
+# the tiles stage's ground, from the tiles state at 778.  Not shipped; its resume state,
+# checkpoints/train/hind-robust-swing, stopped at 358, with model_102 kept (docs/decisions.md,
+# "The swing stage").
 SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
               env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
