@@ -43,7 +43,7 @@ class RewardInputs:
     feet_contact: np.ndarray   # (B, 4) bool
     first_contact: np.ndarray  # (B, 4) bool, touched down this step
     air_time: np.ndarray       # (B, 4) seconds in the air before this step's touchdown
-    swing_peak: np.ndarray     # (B, 4) highest foot centre above the ground in the swing before this step
+    swing_peak: np.ndarray | None  # (B, 4) highest foot centre above the ground in the swing before this step
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
     shin_clearance: np.ndarray | None  # (B, 4) least height of each calf capsule above the ground (m)

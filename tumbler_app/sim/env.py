@@ -415,11 +415,14 @@ class TumblerEnv:
     def _reward_inputs(self, q: dict) -> RewardInputs:
         contact = q["feet_contact"]
         first = contact & ~self.last_contact
-        air, peak = self.air_time.copy(), self.swing_peak.copy()
+        air = self.air_time.copy()
         self.air_time += CONTROL_DT
         self.air_time[contact] = 0.0
-        np.maximum(self.swing_peak, q["feet_height"], out=self.swing_peak)
-        self.swing_peak[contact] = 0.0
+        peak = None
+        if "swing_height" in self.scales:   # tracked only where a reward reads it, as the shins are
+            peak = self.swing_peak.copy()
+            np.maximum(self.swing_peak, q["feet_height"], out=self.swing_peak)
+            self.swing_peak[contact] = 0.0
         self.last_contact = contact
         return RewardInputs(
             mode=self.mode.name, command=self.commands, vel_heading=q["v_heading"], yaw_rate=q["w_world"][:, 2],
