@@ -96,8 +96,13 @@ TALLER = Stage("taller", 1000, init="checkpoints/train/hind-robust-tiles/model_7
 # "The swing stage").
 SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
               env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
+# The swing stage lost slope20 as its walk sped up: the lift stage halves the swing-height weight
+# and puts twice the envs uphill, from the tiles state at 778.  In progress
+# (docs/decisions.md, "The lift stage").
+LIFT = Stage("lift", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
+             env=replace(TILES.env, swing_height=4.0, tile_weights=(1, 1, 8, 8, 3, 1)), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT)
 
 
 def default_config() -> Recipe:
