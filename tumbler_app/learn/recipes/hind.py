@@ -97,12 +97,18 @@ TALLER = Stage("taller", 1000, init="checkpoints/train/hind-robust-tiles/model_7
 SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
               env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
 # The swing stage lost slope20 as its walk sped up: the lift stage halves the swing-height weight
-# and puts twice the envs uphill, from the tiles state at 778.  In progress
-# (docs/decisions.md, "The lift stage").
+# and puts twice the envs uphill, from the tiles state at 778.  Not shipped; its resume state,
+# checkpoints/train/hind-robust-lift, stopped at 207 (docs/decisions.md, "The lift and long stages").
 LIFT = Stage("lift", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(TILES.env, swing_height=4.0, tile_weights=(1, 1, 8, 8, 3, 1)), ppo=TILES.ppo)
+# Since the rise stage episodes last 5 s, and an env that stands through one moves a level up: the
+# suite walks 17 s at 0.8 m/s, and the uneven tiles' levels sit where envs that pass every episode
+# settle.  The long stage is the tiles stage with 10 s episodes, from the tiles state at 778.
+# In progress (docs/decisions.md, "The lift and long stages").
+LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
+             env=replace(TILES.env, episode_s=10.0), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG)
 
 
 def default_config() -> Recipe:
