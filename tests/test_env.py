@@ -565,3 +565,18 @@ def test_swing_height_penalises_a_low_step_at_touchdown():
     assert paid == pytest.approx(expected, rel=0.1)
     paid, _, h0 = drop(0.10)
     assert (h0 > SWING_HEIGHT_M).all() and paid == 0.0
+
+
+def test_fall_penalty_is_paid_on_the_step_an_episode_ends_in_a_fall():
+    """A hind-mode robot on four legs with zero actions topples or touches down and its episode ends;
+    that step pays -w on top of rewards clipped at 0, and no other step does."""
+    env = make(mode="hind", num_envs=8, pushes=False, randomize=False, noise=False, fall_penalty=5.0)
+    fall_rews, other_rews = [], []
+    for _ in range(300):
+        _, rew, dones, ex = env.step(torch.zeros(8, 12))
+        fell = (dones & ~ex["time_outs"]).numpy()
+        fall_rews += rew.numpy()[fell].tolist()
+        other_rews += rew.numpy()[~fell].tolist()
+    assert fall_rews, "no episode ended in a fall"
+    assert max(fall_rews) <= -5.0 + 0.2 and min(fall_rews) >= -5.0
+    assert min(other_rews) >= 0.0

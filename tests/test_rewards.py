@@ -13,7 +13,7 @@ def inputs(b=2, **kw):
                 feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
                 air_time=np.zeros((b, 4)), swing_peak=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
                 collisions=np.zeros(b), shin_clearance=np.full((b, 4), 0.1), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
-                gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b))
+                gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b), fell=np.zeros(b, bool))
     base.update(kw)
     return R.RewardInputs(**base)
 
@@ -224,3 +224,17 @@ def test_righting_telescopes_over_a_roll_and_escapes_the_clip():
     assert all("righting" not in R.scales_for(m) for m in ("hind", "front", "quad"))
     with pytest.raises(ValueError, match="righting"):
         R.scales_for("hind", righting_weight=-1.0)
+
+
+def test_fall_penalty_is_opt_in_and_survives_the_positive_clip():
+    assert "termination" not in R.scales_for("hind")
+    scales = R.scales_for("hind", fall_weight=5.0)
+    assert scales["termination"] == -5.0
+    with pytest.raises(ValueError, match="fall"):
+        R.scales_for("hind", fall_weight=-1.0)
+    # robot 0 falls, robot 1 times out standing: the clipped sum is >= 0 for both, and only the fall pays -5
+    s = inputs(fell=np.array([True, False]))
+    with_fall, parts = R.total_reward(s, scales, 0.02)
+    without, _ = R.total_reward(s, R.scales_for("hind"), 0.02)
+    np.testing.assert_allclose(with_fall - without, [-5.0, 0.0])
+    assert parts["termination"] == pytest.approx(-2.5)

@@ -52,6 +52,7 @@ class RewardInputs:
     handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)
     gravity_body: np.ndarray   # (B, 3) unit gravity direction in the base frame
     prev_roll_potential: np.ndarray  # (B,) roll_potential one control step earlier
+    fell: np.ndarray           # (B,) bool, the episode ends in a fall this step (not a timeout)
 
 
 def _moving(s: RewardInputs) -> np.ndarray:
@@ -185,12 +186,20 @@ def righting(s):
     return roll_potential(s.gravity_body) - s.prev_roll_potential
 
 
-SHAPING = ("righting",)
+def termination(s):
+    """1 on the step an episode ends in a fall; a timeout is not one."""
+    return s.fell.astype(float)
+
+
+# added after the positive-only clip and not scaled by dt: a potential difference is already per
+# step, and a penalty on the last step would be clipped away (legged_gym adds its termination
+# term after the clip too)
+SHAPING = ("righting", "termination")
 
 TERMS = {f.__name__: f for f in (
     tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, lin_vel_up, ang_vel_tilt, action_rate,
     joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, base_height, standing_tall,
-    single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting)}
+    single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting, termination)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
@@ -227,13 +236,13 @@ SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 
 def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, shin_weight: float = 0.0,
-               swing_weight: float = 0.0) -> dict:
+               swing_weight: float = 0.0, fall_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping and the shin-clearance and swing-height penalties added at their weights
-    (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
+    righting shaping and the shin-clearance, swing-height and fall penalties added at their
+    weights (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
     table = dict(SCALES[mode])
     for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight),
-                         ("swing height", swing_weight)):
+                         ("swing height", swing_weight), ("fall", fall_weight)):
         if weight < 0:
             raise ValueError(f"{name} weight must be >= 0, got {weight}")
     if righting_weight > 0:
@@ -242,6 +251,8 @@ def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, 
         table["shin_clearance"] = -shin_weight
     if swing_weight > 0:
         table["swing_height"] = -swing_weight
+    if fall_weight > 0:
+        table["termination"] = -fall_weight
     if ablation in ("no-r3", "no-r5"):
         for term in GROUPS[ablation[3:]]:
             table.pop(term, None)
@@ -251,9 +262,8 @@ def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, 
 
 
 def total_reward(s: RewardInputs, scales: dict, dt: float) -> tuple[np.ndarray, dict]:
-    """sum_i w_i r_i * dt, clipped at 0, plus the shaping terms w_k F_k (a potential difference
-    is already per step, and clipping it would drop the roll it pays for); also each term's mean
-    contribution for logging."""
+    """sum_i w_i r_i * dt, clipped at 0, plus the SHAPING terms w_k F_k, per step and unclipped;
+    also each term's mean contribution for logging."""
     total = np.zeros(s.command.shape[0])
     shaping = np.zeros_like(total)
     parts = {}

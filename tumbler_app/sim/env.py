@@ -78,6 +78,7 @@ class EnvConfig:
     righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
     shin_clearance: float = 0.0            # weight of the shin-clearance penalty (rewards.shin_clearance); 0: off
     swing_height: float = 0.0              # weight of the swing-height penalty (rewards.swing_height); 0: off
+    fall_penalty: float = 0.0              # paid on the step an episode ends in a fall (rewards.termination); 0: off
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
@@ -129,7 +130,7 @@ class EnvConfig:
             lo, hi = self.uneven_cm
             if not 0.0 < lo <= hi <= 20.0:
                 raise ValueError(f"uneven_cm must satisfy 0 < lo <= hi <= 20, got {self.uneven_cm}")
-        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance, self.swing_height)
+        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance, self.swing_height, self.fall_penalty)
 
 
 class TumblerEnv:
@@ -182,7 +183,7 @@ class TumblerEnv:
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         if cfg.floor_friction is not None and ranges is None:
             self.dr.fix_floor_friction(cfg.floor_friction)
-        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height)
+        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height, cfg.fall_penalty)
         self.q_default = np.array(names.DEFAULT_POSE)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))
         self._episode_length = np.zeros(n, dtype=np.int64)
@@ -259,7 +260,7 @@ class TumblerEnv:
         q = self._measure(shins="shin_clearance" in self.scales)
         terminated, timed_out = self._done_flags(q)
         terminated |= unstable
-        rew, parts = total_reward(self._reward_inputs(q), self.scales, CONTROL_DT)
+        rew, parts = total_reward(self._reward_inputs(q, terminated), self.scales, CONTROL_DT)
         rew[unstable] = 0.0
         self.roll_potential[:] = roll_potential(q["gravity_body"])
         for k, v in parts.items():
@@ -412,7 +413,7 @@ class TumblerEnv:
         timed_out = self._episode_length >= self.max_episode_length
         return terminated, timed_out
 
-    def _reward_inputs(self, q: dict) -> RewardInputs:
+    def _reward_inputs(self, q: dict, fell: np.ndarray) -> RewardInputs:
         contact = q["feet_contact"]
         first = contact & ~self.last_contact
         air = self.air_time.copy()
@@ -432,7 +433,7 @@ class TumblerEnv:
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
             swing_peak=peak, lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
             theta=q["theta"], pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
-            prev_roll_potential=self.roll_potential)
+            prev_roll_potential=self.roll_potential, fell=fell)
 
     def _write_observations(self, q: dict) -> None:
         gravity_b = q["gravity_body"]

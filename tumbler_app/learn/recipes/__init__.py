@@ -28,6 +28,7 @@ class EnvStage:
     righting: float | None = None
     shin_clearance: float | None = None
     swing_height: float | None = None
+    fall_penalty: float | None = None
     episode_s: float | None = None
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None

@@ -98,17 +98,24 @@ SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778
               env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
 # The swing stage lost slope20 as its walk sped up: the lift stage halves the swing-height weight
 # and puts twice the envs uphill, from the tiles state at 778.  Not shipped; its resume state,
-# checkpoints/train/hind-robust-lift, stopped at 207 (docs/decisions.md, "The lift and long stages").
+# checkpoints/train/hind-robust-lift, stopped at 207 (docs/decisions.md, "The lift, long and fall stages").
 LIFT = Stage("lift", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(TILES.env, swing_height=4.0, tile_weights=(1, 1, 8, 8, 3, 1)), ppo=TILES.ppo)
 # Since the rise stage episodes last 5 s, and an env that stands through one moves a level up: the
 # suite walks 17 s at 0.8 m/s, and the uneven tiles' levels sit where envs that pass every episode
 # settle.  The long stage is the tiles stage with 10 s episodes, from the tiles state at 778.
-# In progress (docs/decisions.md, "The lift and long stages").
+# In progress (docs/decisions.md, "The lift, long and fall stages").
 LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(TILES.env, episode_s=10.0), ppo=TILES.ppo)
+# Every stage from tiles 778 walked faster and fell more on the bumps: with rewards clipped at 0 a
+# fall costs only the reward it stops, about 2 s of it at gamma 0.99, while the suite counts every
+# fall in 17 s.  The fall stage is the long stage with a penalty on the step an episode ends in a
+# fall (rewards.termination), from the tiles state at 778.  In progress (docs/decisions.md, "The
+# lift, long and fall stages").
+FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
+             env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL)
 
 
 def default_config() -> Recipe:
