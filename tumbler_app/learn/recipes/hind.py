@@ -103,8 +103,9 @@ LIFT = Stage("lift", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
              env=replace(TILES.env, swing_height=4.0, tile_weights=(1, 1, 8, 8, 3, 1)), ppo=TILES.ppo)
 # Since the rise stage episodes last 5 s, and an env that stands through one moves a level up: the
 # suite walks 17 s at 0.8 m/s, and the uneven tiles' levels sit where envs that pass every episode
-# settle.  The long stage is the tiles stage with 10 s episodes, from the tiles state at 778.
-# In progress (docs/decisions.md, "The lift, long and fall stages").
+# settle.  The long stage is the tiles stage with 10 s episodes, from the tiles state at 778.  Not
+# shipped; its resume state, checkpoints/train/hind-robust-long, stopped at 110 (docs/decisions.md,
+# "The lift, long and fall stages").
 LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(TILES.env, episode_s=10.0), ppo=TILES.ppo)
 # Every stage from tiles 778 walked faster and fell more on the bumps: with rewards clipped at 0 a
