@@ -111,7 +111,8 @@ LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
 # Every stage from tiles 778 walked faster and fell more on the bumps: with rewards clipped at 0 a
 # fall costs only the reward it stops, about 2 s of it at gamma 0.99, while the suite counts every
 # fall in 17 s.  The fall stage is the long stage with a penalty on the step an episode ends in a
-# fall (rewards.termination), from the tiles state at 778.  In progress (docs/decisions.md, "The
+# fall (rewards.termination), from the tiles state at 778.  Not shipped yet; its resume state,
+# checkpoints/train/hind-robust-fall, keeps model_176, its best check (docs/decisions.md, "The
 # lift, long and fall stages").
 FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
