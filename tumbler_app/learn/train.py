@@ -32,8 +32,9 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
-                  "shin_clearance", "swing_height", "fall_penalty", "episode_s", "randomization", "push_interval_range",
-                  "curriculum_init_level", "curriculum_keep_after", "tile_weights", "command_range", "uneven_cm")
+                  "shin_clearance", "swing_height", "fall_penalty", "episode_s", "randomization",
+                  "push_interval_range", "curriculum_init_level", "curriculum_keep_after", "tile_weights",
+                  "command_range", "uneven_cm")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy (docs/decisions.md, "Handover bank size")
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).

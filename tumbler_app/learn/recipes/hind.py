@@ -98,7 +98,8 @@ SWING = Stage("swing", 1000, init="checkpoints/train/hind-robust-tiles/model_778
               env=replace(TILES.env, swing_height=8.0), ppo=TILES.ppo)
 # The swing stage lost slope20 as its walk sped up: the lift stage halves the swing-height weight
 # and puts twice the envs uphill, from the tiles state at 778.  Not shipped; its resume state,
-# checkpoints/train/hind-robust-lift, stopped at 207 (docs/decisions.md, "The lift, long and fall stages").
+# checkpoints/train/hind-robust-lift, stopped at 207 (docs/decisions.md, "The lift, long and fall
+# stages").
 LIFT = Stage("lift", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(TILES.env, swing_height=4.0, tile_weights=(1, 1, 8, 8, 3, 1)), ppo=TILES.ppo)
 # Since the rise stage episodes last 5 s, and an env that stands through one moves a level up: the
