@@ -170,6 +170,8 @@ TERM_CASES = [
     ("righting", dict(gravity_body=np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0]]),
                       prev_roll_potential=np.array([-1.0, 0.0])),
      [1.0, -0.5]),
+    # 1 where the episode ends in a fall this step
+    ("termination", dict(fell=np.array([True, False])), [1.0, 0.0]),
 ]
 
 

@@ -206,7 +206,7 @@ GROUPS = {
     "r2": ("collision", "shin_clearance"),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
     "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "base_height", "standing_tall",
-           "single_support", "righting"),
+           "single_support", "righting", "termination"),
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
 
