@@ -77,8 +77,8 @@ BUMPS = Stage("bumps", 1000, init="checkpoints/train/hind-robust-stride/model_62
 CLEARANCE = Stage("clearance", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
                   env=replace(STRIDE.env, shin_clearance=BUMPS.env.shin_clearance), ppo=STRIDE.ppo)
 # The other half of that split: the bumps stage's tiles with the stride stage's shin weight, from
-# the stride state at 625.  The shipped hind-robust.pt is this stage at 778; its resume state,
-# checkpoints/train/hind-robust-tiles, stopped there, with model_700 kept (docs/decisions.md,
+# the stride state at 625.  hind-robust.pt was this stage at 778 until the fall stage; its resume
+# state, checkpoints/train/hind-robust-tiles, stopped there, with model_700 kept (docs/decisions.md,
 # "The tiles stage").
 TILES = Stage("tiles", 1000, init="checkpoints/train/hind-robust-stride/model_625.pt",
               env=replace(STRIDE.env, tile_weights=BUMPS.env.tile_weights), ppo=STRIDE.ppo)
@@ -112,9 +112,9 @@ LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
 # Every stage from tiles 778 walked faster and fell more on the bumps: with rewards clipped at 0 a
 # fall costs only the reward it stops, about 2 s of it at gamma 0.99, while the suite counts every
 # fall in 17 s.  The fall stage is the long stage with a penalty on the step an episode ends in a
-# fall (rewards.termination), from the tiles state at 778.  Not shipped yet; its resume state,
-# checkpoints/train/hind-robust-fall, keeps model_176, its best check (docs/decisions.md, "The
-# lift, long and fall stages").
+# fall (rewards.termination), from the tiles state at 778.  hind-robust.pt is this stage at 176;
+# its resume state, checkpoints/train/hind-robust-fall, stopped at 398, with model_176 kept
+# (docs/decisions.md, "The lift, long and fall stages", "The fall stage shipped").
 FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
