@@ -3,7 +3,7 @@ then taking over mid-stride from recorded hind and front policies), `quad-robust
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
-terrain's, which made quad.pt."""
+terrain's, which made quad.pt, then shins and fall from all-levels."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -50,7 +50,12 @@ ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/
 # after 202 iterations uneven8 was below its init's; resume state checkpoints/train/quad-robust-shins.
 SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
               env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS)
+# The hind fall stage's penalty on the step an episode ends in a fall (rewards.termination) slowed
+# its walk and halved its falls on the bumps (learn/recipes/hind.py); the quad walks faster than
+# its command and falls on them too.  The all-levels stage with that penalty, from its state at 630.
+FALL = Stage("fall", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
+             env=replace(ALL_LEVELS.env, fall_penalty=5.0), ppo=ALL_LEVELS.ppo)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL)
 
 
 def default_config() -> Recipe:
