@@ -53,6 +53,8 @@ SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model
 # The hind fall stage's penalty on the step an episode ends in a fall (rewards.termination) slowed
 # its walk and halved its falls on the bumps (learn/recipes/hind.py); the quad walks faster than
 # its command and falls on them too.  The all-levels stage with that penalty, from its state at 630.
+# Not shipped; its resume state, checkpoints/train/quad-robust-fall, stopped at 128, with model_67
+# kept (docs/decisions.md, "The fall penalty on the quad").
 FALL = Stage("fall", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
              env=replace(ALL_LEVELS.env, fall_penalty=5.0), ppo=ALL_LEVELS.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL)
