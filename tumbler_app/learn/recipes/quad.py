@@ -51,7 +51,7 @@ ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/
 SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
               env=replace(ALL_LEVELS.env, shin_clearance=2.0), ppo=ALL_LEVELS.ppo)
 # The hind fall stage's penalty on the step an episode ends in a fall (rewards.termination) slowed
-# its walk and halved its falls on the bumps (learn/recipes/hind.py); the quad walks faster than
+# its walk and cut its falls on the bumps (learn/recipes/hind.py); the quad walks faster than
 # its command and falls on them too.  The all-levels stage with that penalty, from its state at 630.
 # Not shipped; its resume state, checkpoints/train/quad-robust-fall, stopped at 128, with model_67
 # kept (docs/decisions.md, "The fall penalty on the quad").
