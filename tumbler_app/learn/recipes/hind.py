@@ -1,8 +1,8 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch,
-bumps, clearance, tiles (shipped), taller and swing, from the kept resume state of the flat-ground
-hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
+`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
+clearance, tiles, taller, swing, lift, long, fall (shipped) and heavy, from the kept resume state
+of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
 recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
@@ -117,8 +117,13 @@ LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
 # (docs/decisions.md, "The lift, long and fall stages", "The fall stage shipped").
 FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
+# The fall stage held its slow walk for about 150 iterations and then sped up again, falling more
+# on the bumps (docs/decisions.md, "The fall stage shipped"): the heavy stage doubles the penalty,
+# from the fall state at 176 (hind-robust.pt).  Not shipped; in progress.
+HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
+              env=replace(FALL.env, fall_penalty=10.0), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY)
 
 
 def default_config() -> Recipe:
