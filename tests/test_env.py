@@ -527,6 +527,18 @@ def test_stance_starts_on_uneven_ground_touch_it_with_the_feet_only(terrain):
     assert (q["feet_height"].min(axis=1) < 0.15).all()    # and no robot dropped from high up
 
 
+@pytest.mark.parametrize("mode", ["quad", "hind"])
+def test_paper_suite_starts_on_uneven8_touch_it_with_the_feet_only(mode):
+    """The suite's own starts (randomised, 100 agents, seed 0): tilted with the ground between two
+    points 0.3 m apart, three of them began with a calf in a bump and failed at step 0."""
+    from tumbler_app.sim.rollout import eval_env
+    env = eval_env(mode, 100, terrain="uneven8", seed=0, floor_friction=1.0)
+    q = env._measure()
+    assert q["limb_contacts"].sum() == 0 and not q["trunk_contact"].any()
+    assert (q["feet_height"] > 0.0).all() and (q["feet_height"].min(axis=1) < 0.15).all()
+    env.close()
+
+
 def test_hind_stance_starts_on_uneven_ground_stand_on_their_hind_feet():
     """The raised front feet do not count: only standing feet set how high a start sits."""
     env = make(mode="hind", num_envs=64, terrain="uneven8", reset_shares=(0.0, 1.0, 0.0), pushes=False,

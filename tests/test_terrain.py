@@ -227,3 +227,23 @@ def test_joint_damping_slows_a_swinging_leg():
             mujoco.mj_step(m, d)
         speeds.append(abs(d.qvel[8]))
     assert speeds[1] < 0.7 * speeds[0]
+
+
+def test_start_normals_fit_the_footprint_on_heightfields():
+    """A start is tilted with the ground under the whole robot: exact on a ramp written into the
+    heightfield, and within a few degrees of upright on the paper's uneven8, whose 20 cm bumps
+    are smaller than the robot."""
+    model = build_model("uneven8")
+    ground = GroundHeight(parse_terrain("uneven8"), model)
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-3, 3, 500), rng.uniform(-3, 3, 500)
+    tilt = np.degrees(np.arccos(ground.normal(x, y)[:, 2]))
+    assert tilt.max() < 10.0
+    bumps = ground._grid.copy()
+    ny, nx = bumps.shape
+    gx, gy = np.meshgrid(np.arange(nx) * ground._step[0], np.arange(ny) * ground._step[1])
+    ground._grid = np.tan(np.radians(15.0)) * gx - 0.1 * gy          # a ramp: 15 deg up x, down y
+    n = ground.normal(x, y)
+    expected = np.array([-np.tan(np.radians(15.0)), 0.1, 1.0]) / np.linalg.norm([np.tan(np.radians(15.0)), 0.1, 1.0])
+    inside = (np.abs(x) < 2.5) & (np.abs(y) < 2.5)                   # the fit's grid on the field
+    np.testing.assert_allclose(n[inside], np.tile(expected, (inside.sum(), 1)), atol=1e-9)

@@ -219,6 +219,12 @@ def add_ground(spec: mujoco.MjSpec, terrain: TerrainSpec) -> None:
         raise ValueError(f"unknown terrain kind {terrain.kind!r}")
 
 
+# the ground-plane fit under a start: the Go1's footprint (feet at +-0.19 m, +-0.13 m) and a bump
+# cell either side, on a 5 x 5 grid
+FIT_SPAN = 0.4
+_FIT_X, _FIT_Y = (a.ravel() for a in np.meshgrid(np.linspace(-1.0, 1.0, 5), np.linspace(-1.0, 1.0, 5)))
+
+
 class GroundHeight:
     """Vectorised ground height h(x, y) for resets and foot clearance, read from the compiled
     heightfield itself so it is what MuJoCo collides with."""
@@ -239,12 +245,19 @@ class GroundHeight:
             self._apron = apron_height(self._grid)
 
     def normal(self, x: np.ndarray, y: np.ndarray, span: float = 0.15) -> np.ndarray:
-        """(..., 3) unit ground normals, by central differences over +-span (about half the Go1's
-        footprint, so bumps smaller than the robot do not tilt it); exact on slopes."""
+        """(..., 3) unit ground normals where a robot starts: on planes and slopes by central
+        differences over +-span, exact; on heightfields the least-squares plane over a grid of
+        FIT_SPAN either side, so bumps smaller than the robot do not tilt it (two heights 0.3 m
+        apart on the paper's 20 cm bump grid tilted starts by up to 30 deg)."""
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
-        dhdx = (self(x + span, y) - self(x - span, y)) / (2 * span)
-        dhdy = (self(x, y + span) - self(x, y - span)) / (2 * span)
+        if self._grid is not None:
+            h = self(x[..., None] + FIT_SPAN * _FIT_X, y[..., None] + FIT_SPAN * _FIT_Y)
+            dhdx = (h * _FIT_X).sum(axis=-1) / (FIT_SPAN * (_FIT_X ** 2).sum())
+            dhdy = (h * _FIT_Y).sum(axis=-1) / (FIT_SPAN * (_FIT_Y ** 2).sum())
+        else:
+            dhdx = (self(x + span, y) - self(x - span, y)) / (2 * span)
+            dhdy = (self(x, y + span) - self(x, y - span)) / (2 * span)
         n = np.stack([-dhdx, -dhdy, np.ones_like(dhdx)], axis=-1)
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
