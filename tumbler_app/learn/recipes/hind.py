@@ -119,7 +119,8 @@ FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
              env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
 # The fall stage held its slow walk for about 150 iterations and then sped up again, falling more
 # on the bumps (docs/decisions.md, "The fall stage shipped"): the heavy stage doubles the penalty,
-# from the fall state at 176 (hind-robust.pt).  Not shipped; in progress.
+# from the fall state at 176 (hind-robust.pt).  Not shipped; its resume state,
+# checkpoints/train/hind-robust-heavy, stopped at 167 (docs/decisions.md, "The heavy stage").
 HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, fall_penalty=10.0), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
