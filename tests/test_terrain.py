@@ -211,6 +211,27 @@ def test_wide_undamped_keeps_the_model_damping_in_about_a_quarter_of_the_envs():
     assert np.ptp(friction[undamped]) > 0.2
 
 
+def test_robot_gains_draw_one_kp_and_one_kd_factor_per_robot():
+    """Drawn per joint, the mean of twelve Kd factors stays near 1.25; drawn per robot, robots
+    with every Kd near halved (the robustness suite's Kd x0.5) are a tenth of the envs."""
+    ratios = {}
+    for name in ("wide", "wide-robot-gains"):
+        env = TumblerEnv(EnvConfig(mode="hind", num_envs=200, threads=1, seed=3, randomization=name))
+        act = env.index.actuator_ids
+        kd0 = -env.model.actuator_biasprm[act, 2]
+        kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0
+        ratios[name] = kd / env.dr.motor_strength              # the Kd factors alone
+        kp0 = env.model.actuator_gainprm[act, 0]
+        kp = np.array([m.actuator_gainprm[act, 0] for m in env.physics.models]) / kp0 / env.dr.motor_strength
+        if name == "wide-robot-gains":
+            np.testing.assert_allclose(ratios[name], ratios[name][:, :1].repeat(12, axis=1), rtol=1e-9)
+            np.testing.assert_allclose(kp, kp[:, :1].repeat(12, axis=1), rtol=1e-9)
+    assert (ratios["wide"].mean(axis=1) < 0.65).sum() == 0
+    low = (ratios["wide-robot-gains"].mean(axis=1) < 0.65).mean()
+    assert 0.05 < low < 0.17
+    assert ratios["wide-robot-gains"].min() >= 0.5 - 1e-9 and ratios["wide-robot-gains"].max() <= 2.0 + 1e-9
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

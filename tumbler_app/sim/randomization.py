@@ -12,7 +12,8 @@ latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
   joint damping U(0, 1.0) Nms/rad, friction loss U(0, 0.3) Nm, armature x U(1.0, 1.5): Playground's
   Go1 randomize (frictionloss, armature), widened to cover other published Go1 models;
   motor strength U(0.8, 1.2): Walk These Ways; latency 0-20 ms: the Go1 loop's ~12 ms plus margin.
-WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping.
+WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping;
+WIDE_ROBOT_GAINS is WIDE with the Kp and Kd factors drawn per robot, as Walk These Ways draws them.
 """
 from __future__ import annotations
 
@@ -40,6 +41,7 @@ class RandomizationRanges:
     joint_frictionloss: tuple = (0.0, 0.0)   # Nm
     armature_scale: tuple = (1.0, 1.0)
     undamped_share: float = 0.0        # envs that keep the model's own joint damping
+    gains_per_robot: bool = False      # one Kp and one Kd factor for all twelve joints of a robot
 
 
 NARROW = RandomizationRanges()
@@ -50,7 +52,10 @@ WIDE = RandomizationRanges(friction=(0.2, 1.25), trunk_mass_kg=(-1.0, 3.0), payl
 # the suites' and the app's robot has no added damping, and the quad's come-down from the front
 # stance leaned on the damping it trained with (docs/decisions.md, "... fine-tunes in fp32")
 WIDE_UNDAMPED = replace(WIDE, undamped_share=0.25)
-RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED}
+# Twelve factors drawn per joint average out: a robot whose every Kd is halved, the robustness
+# suite's condition, is never drawn.  Walk These Ways draws one Kp and one Kd factor per robot.
+WIDE_ROBOT_GAINS = replace(WIDE, gains_per_robot=True)
+RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS}
 TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 
@@ -98,8 +103,9 @@ class DomainRandomization:
         self.trunk_mass_offset[rows] = u(*r.trunk_mass_kg, k)
         self.trunk_com_offset[rows] = u(-r.trunk_com_m, r.trunk_com_m, (k, 3))
         self.motor_strength[rows] = u(*r.motor_strength, (k, 12))
-        self.kp_factor[rows] = u(*r.kp_factor, (k, 12))
-        self.kd_factor[rows] = u(*r.kd_factor, (k, 12))
+        gains = (k, 1) if r.gains_per_robot else (k, 12)
+        self.kp_factor[rows] = u(*r.kp_factor, gains)
+        self.kd_factor[rows] = u(*r.kd_factor, gains)
         self.joint_offset[rows] = u(-r.joint_offset_rad, r.joint_offset_rad, (k, 12))
         self.latency[rows] = self.rng.integers(r.latency_substeps[0], r.latency_substeps[1] + 1, k)
         link_scale = u(*r.link_mass_scale, (k, len(self.links)))

@@ -1,9 +1,10 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall (shipped) and heavy, from the kept resume state
-of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust
-recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
+clearance, tiles, taller, swing, lift, long, fall (shipped), heavy and gains, from the kept resume
+state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
+shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change what
+this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -123,8 +124,15 @@ FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
 # checkpoints/train/hind-robust-heavy, stopped at 167 (docs/decisions.md, "The heavy stage").
 HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, fall_penalty=10.0), ppo=FALL.ppo)
+# hind-robust.pt falls under the robustness suite's Kd x0.5, a robot whose every Kd is halved,
+# which the wide ranges' per-joint draw never makes (sim/randomization.py): the gains stage is the
+# fall stage with the Kp and Kd factors drawn per robot, from the fall state at 176.  Not shipped;
+# in progress.
+GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
+              env=replace(FALL.env, randomization="wide-robot-gains"), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY,
+               GAINS)
 
 
 def default_config() -> Recipe:
