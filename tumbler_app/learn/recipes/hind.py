@@ -127,7 +127,8 @@ HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.
 # hind-robust.pt falls under the robustness suite's Kd x0.5, a robot whose every Kd is halved,
 # which the wide ranges' per-joint draw never makes (sim/randomization.py): the gains stage is the
 # fall stage with the Kp and Kd factors drawn per robot, from the fall state at 176.  Not shipped;
-# in progress.
+# its resume state, checkpoints/train/hind-robust-gains, stopped at 201 (docs/decisions.md, "The
+# gains stage").
 GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, randomization="wide-robot-gains"), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
