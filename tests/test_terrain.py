@@ -260,8 +260,7 @@ def test_start_normals_fit_the_footprint_on_heightfields():
     x, y = rng.uniform(-3, 3, 500), rng.uniform(-3, 3, 500)
     tilt = np.degrees(np.arccos(ground.normal(x, y)[:, 2]))
     assert tilt.max() < 10.0
-    bumps = ground._grid.copy()
-    ny, nx = bumps.shape
+    ny, nx = ground._grid.shape
     gx, gy = np.meshgrid(np.arange(nx) * ground._step[0], np.arange(ny) * ground._step[1])
     ground._grid = np.tan(np.radians(15.0)) * gx - 0.1 * gy          # a ramp: 15 deg up x, down y
     n = ground.normal(x, y)

@@ -247,8 +247,8 @@ class GroundHeight:
     def normal(self, x: np.ndarray, y: np.ndarray, span: float = 0.15) -> np.ndarray:
         """(..., 3) unit ground normals where a robot starts: on planes and slopes by central
         differences over +-span, exact; on heightfields the least-squares plane over a grid of
-        FIT_SPAN either side, so bumps smaller than the robot do not tilt it (two heights 0.3 m
-        apart on the paper's 20 cm bump grid tilted starts by up to 30 deg)."""
+        FIT_SPAN either side, so bumps smaller than the robot do not tilt it (docs/decisions.md,
+        "Starts on bumps stood tilted")."""
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         if self._grid is not None:

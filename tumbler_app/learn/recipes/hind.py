@@ -118,8 +118,8 @@ LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
 # (docs/decisions.md, "The lift, long and fall stages", "The fall stage shipped").
 FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
-# The fall stage held its slow walk for about 150 iterations and then sped up again, falling more
-# on the bumps (docs/decisions.md, "The fall stage shipped"): the heavy stage doubles the penalty,
+# The fall stage's walk sped up again after its save at 176, falling more on the bumps
+# (docs/decisions.md, "The fall stage shipped"): the heavy stage doubles the penalty,
 # from the fall state at 176 (hind-robust.pt).  Not shipped; its resume state,
 # checkpoints/train/hind-robust-heavy, stopped at 167 (docs/decisions.md, "The heavy stage").
 HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
@@ -132,8 +132,7 @@ HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.
 GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, randomization="wide-robot-gains"), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY,
-               GAINS)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS)
 
 
 def default_config() -> Recipe:
