@@ -331,6 +331,13 @@ def test_init_from_another_run(tmp_path):
         assert target.init_from(path) == loaded
         assert all(torch.equal(a, b) for a, b in zip(source.alg.actor.parameters(), target.alg.actor.parameters()))
         assert target.current_learning_iteration == 0
+    torch.manual_seed(3)      # a policy file has no critic: it can come from a training checkpoint
+    both = TumblerRunner(StandInEnv(8), train_config(), tmp_path / "both", meta, 1)
+    assert not all(torch.equal(a, b) for a, b in zip(source.alg.critic.parameters(), both.alg.critic.parameters()))
+    assert both.init_from(policy_file, critic_from=training_file) == "actor and critic"
+    assert all(torch.equal(a, b) for a, b in zip(source.alg.critic.parameters(), both.alg.critic.parameters()))
+    with pytest.raises(ckpt.CheckpointError, match="no critic"):
+        both.init_from(policy_file, critic_from=policy_file)
     vanilla = TumblerRunner(StandInEnv(8), train_config(ablation="vanilla"), tmp_path / "v", meta, 1)
     with pytest.raises(ckpt.CheckpointError, match="does not fit"):
         vanilla.init_from(policy_file)

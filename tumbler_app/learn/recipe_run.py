@@ -69,6 +69,8 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
         raise UsageError(f"stage {stage.name}: {exc}") from None
     if stage.init not in ("fresh", "previous") and not _path(stage.init).is_file():
         raise UsageError(f"stage {stage.name}: init {stage.init}: no such file")
+    if stage.critic_init is not None and not _path(stage.critic_init).is_file():
+        raise UsageError(f"stage {stage.name}: critic_init {stage.critic_init}: no such file")
     if stage.init == "previous" and recipe.stages.index(stage) == 0:
         raise UsageError(f"stage {stage.name}: the first stage cannot start from a previous one")
 
@@ -102,6 +104,7 @@ def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
         "run_dir": stage_dir, "threads": args.threads or os.cpu_count() or 1, "save_minutes": args.save_minutes,
         "keep": args.keep, "resume": resume, "device": _device(getattr(args, "device", "cpu")),
         "init": init, "checkpoint": newest_checkpoint(stage_dir) if resume else None,
+        "critic_init": _path(stage.critic_init) if stage.critic_init and not resume else None,
         "action_std": stage.ppo.action_std if not resume else None,
         "std_schedule": ((stage.ppo.action_std, stage.ppo.action_std_final, stage.iterations)
                          if stage.ppo.action_std_final is not None else None),

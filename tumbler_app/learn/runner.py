@@ -26,6 +26,7 @@ from tumbler_app.learn.checkpoint import (CheckpointError, FORMAT, atomic_torch_
 from tumbler_app.learn.progress import TrainingLog, read_history, truncate_history
 
 _CHECKPOINT_NAME = re.compile(r"^model_(\d+)\.pt$")
+STD_KEY = "distribution.std_param"
 
 
 def list_checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
@@ -129,9 +130,10 @@ class TumblerRunner(OnPolicyRunner):
         self._saved_iterations = done
         return data.get("infos") or {}
 
-    def init_from(self, path: str | Path) -> str:
+    def init_from(self, path: str | Path, critic_from: str | Path | None = None) -> str:
         """Start from another run's weights (e.g. quad -> hind): actor, and critic when it fits;
-        neither optimizer nor iteration count.  Returns what was loaded, for the log."""
+        neither optimizer nor iteration count.  `critic_from`, a training checkpoint, gives the
+        critic instead (a policy file has none).  Returns what was loaded, for the log."""
         data = read_checkpoint_file(path)
         if data.get("format") == FORMAT:
             actor_state, critic_state = data.get("actor_state"), None
@@ -139,12 +141,20 @@ class TumblerRunner(OnPolicyRunner):
             actor_state, critic_state = data["actor_state_dict"], data.get("critic_state_dict")
         else:
             raise CheckpointError(f"{path}: neither a policy file nor a training checkpoint")
+        if critic_from is not None:
+            critic_state = read_checkpoint_file(critic_from).get("critic_state_dict")
+            if critic_state is None:
+                raise CheckpointError(f"{critic_from}: not a training checkpoint, so it has no critic")
+        policy = self.alg.get_policy()
+        # a shipped file keeps the actor's network only (learn/ship.py): the run's own action std stays
+        without_std = data.get("format") == FORMAT and STD_KEY not in actor_state and STD_KEY in policy.state_dict()
         try:
-            self.alg.get_policy().load_state_dict(actor_state, strict=True)
+            policy.load_state_dict({**actor_state, STD_KEY: policy.state_dict()[STD_KEY]} if without_std
+                                   else actor_state, strict=True)
         except RuntimeError as exc:
             raise CheckpointError(f"{path}: actor does not fit this run's actor: {str(exc).splitlines()[0]}") from None
         if critic_state is None:
-            return "actor"
+            return "actor" + (" (without its action std)" if without_std else "")
         try:
             self.alg.critic.load_state_dict(critic_state, strict=True)
         except RuntimeError:

@@ -255,6 +255,7 @@ def build_model_card(run_dir: Path, run_meta: dict, train_cfg: dict) -> dict:
                      else None},
         "env_cfg": run_meta.get("env_cfg"),
         "init": run_meta.get("init"),
+        "critic_init": run_meta.get("critic_init"),
         "versions": run_meta.get("versions"),
         "run_dir": str(run_dir),
         "created": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -324,9 +325,11 @@ def _train(settings: dict) -> int:
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
                     mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
-                    init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size)
+                    init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size,
+                    critic_init=str(settings["critic_init"]) if settings.get("critic_init") else None)
     if settings["resume"]:
-        run_meta["init"] = _read_run_file(run_dir).get("init")
+        stored = _read_run_file(run_dir)
+        run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"))
     if world.is_main:
         (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
 
@@ -337,7 +340,10 @@ def _train(settings: dict) -> int:
         runner.load(str(settings["checkpoint"]))
         loaded = f", resumed from {settings['checkpoint'].name}"
     elif settings["init"] is not None:
-        loaded = f", {runner.init_from(settings['init'])} from {settings['init']}"
+        critic = settings.get("critic_init")
+        loaded = f", {runner.init_from(settings['init'], critic)} from {settings['init']}"
+        if critic is not None:
+            loaded += f", the critic from {critic}"
     if settings["action_std"] is not None:
         loaded += f", action std set to {runner.set_action_std(settings['action_std'])}"
     runner.alg.iteration = runner.current_learning_iteration

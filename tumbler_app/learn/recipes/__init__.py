@@ -4,7 +4,7 @@ style of MuJoCo Playground's `default_config()` per task.  One module per mode h
 
 A stage's `init` is "fresh" (random weights), "previous" (the stage before it in the recipe) or a
 path relative to the repository (a kept training checkpoint, never a shipped file that a recipe
-overwrites)."""
+overwrites); `critic_init` names a training checkpoint for the critic when `init` is a policy file."""
 from __future__ import annotations
 
 import ast
@@ -53,6 +53,7 @@ class Stage:
     name: str
     iterations: int
     init: str = "previous"
+    critic_init: str | None = None     # a training checkpoint whose critic replaces init's (a policy file has none)
     env: EnvStage = field(default_factory=EnvStage)
     ppo: PPOStage = field(default_factory=PPOStage)
     num_envs: int = 1024

@@ -57,7 +57,15 @@ SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model
 # kept (docs/decisions.md, "The fall penalty on the quad").
 FALL = Stage("fall", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
              env=replace(ALL_LEVELS.env, fall_penalty=5.0), ppo=ALL_LEVELS.ppo)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL)
+# The fall stage's tracking failed its survival bar because its init, all-levels 630, already had:
+# quad.pt, all-levels 368, still tracks.  That run kept only its state at 630, so the fall-368
+# stage takes 368's actor from a kept copy of quad.pt (checkpoints/base/quad-all-levels-368.pt,
+# which shipping never overwrites) and the critic from 630, the nearest value function of that run;
+# a shipped file keeps no action std, so the stage sets the one that run logged near 368.
+FALL_368 = Stage("fall-368", 400, init="checkpoints/base/quad-all-levels-368.pt",
+                 critic_init="checkpoints/train/quad-robust-all-levels/model_630.pt", env=FALL.env,
+                 ppo=replace(FALL.ppo, action_std=0.93))
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368)
 
 
 def default_config() -> Recipe:
