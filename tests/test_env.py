@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from tumbler_app.sim.env import CRITIC_DIM, EnvConfig, TumblerEnv
+from tumbler_app.sim.env import CRITIC_DIM, STILL_START_S, EnvConfig, TumblerEnv
 from tumbler_app.sim.modes import MODES, heading_yaw, world_to_heading
 from tumbler_app.sim.observations import quat_to_rot
+from tumbler_app.sim.timing import CONTROL_DT
 
 
 def make(**kw):
@@ -249,6 +250,18 @@ def test_a_stage_command_range_widens_the_draws_and_bad_ranges_are_refused():
     for bad in (((-1.0, 1.0),), ((1.0, -1.0), (0, 0), (0, 0)), ((-3.0, 3.0), (0, 0), (0, 0))):
         with pytest.raises(ValueError, match="command_range"):
             EnvConfig(mode="hind", command_range=bad).validate()
+
+
+def test_still_starts_stand_for_the_settle_then_get_a_command():
+    env = make(num_envs=200, still_start=0.5)
+    still = np.linalg.norm(env.commands, axis=1) == 0
+    # about half told to stand (plus the draws under zero_command_below), and for the settle only
+    assert 70 < still.sum() < 150 and np.allclose(env.command_timer[still & (env.command_timer < 9)], STILL_START_S)
+    for _ in range(int(STILL_START_S / CONTROL_DT) + 1):
+        env._advance_timers()
+    assert (np.linalg.norm(env.commands, axis=1) == 0).sum() < 50
+    with pytest.raises(ValueError, match="still_start"):
+        EnvConfig(mode="hind", still_start=1.5).validate()
 
 
 def test_domain_randomisation_changes_the_models():

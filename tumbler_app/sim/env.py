@@ -41,6 +41,8 @@ COMMAND_LIMITS = np.array([2.0, 2.0, 2.0])
 # starts are already standing: rearing up is easy, balancing is where the samples go
 # (docs/decisions.md, "Reset shares").
 RESET_SHARES = {"quad": (0.8, 0.1, 0.1), "hind": (0.4, 0.5, 0.1), "front": (0.4, 0.5, 0.1)}
+# the bipedal suites stand this long before their command (eval/paper.py settle_s)
+STILL_START_S = 3.0
 
 
 @dataclass
@@ -79,6 +81,8 @@ class EnvConfig:
     shin_clearance: float = 0.0            # weight of the shin-clearance penalty (rewards.shin_clearance); 0: off
     swing_height: float = 0.0              # weight of the swing-height penalty (rewards.swing_height); 0: off
     fall_penalty: float = 0.0              # paid on the step an episode ends in a fall (rewards.termination); 0: off
+    still_start: float = 0.0               # share of episodes told to stand still for STILL_START_S first, as
+                                           # the suites and the app rear up before any command
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
@@ -108,6 +112,8 @@ class EnvConfig:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
         if self.push_interval_range is not None and not 0.5 <= self.push_interval_range[0] <= self.push_interval_range[1]:
             raise ValueError(f"push_interval_range must satisfy 0.5 <= lo <= hi, got {self.push_interval_range}")
+        if not 0.0 <= self.still_start <= 1.0:
+            raise ValueError(f"still_start must lie in [0, 1], got {self.still_start}")
         if not 0.0 <= self.start_bank_share <= 1.0:
             raise ValueError(f"start_bank_share must lie in [0, 1], got {self.start_bank_share}")
         if self.floor_friction is not None and not 0.05 <= self.floor_friction <= 2.0:
@@ -526,6 +532,10 @@ class TumblerEnv:
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0
         self._resample_commands(rows)
+        if cfg.still_start > 0:     # drawn only when asked: runs without keep their random stream
+            still = rows[self.rng.random(len(rows)) < cfg.still_start]
+            self.commands[still] = 0.0
+            self.command_timer[still] = STILL_START_S
         self.push_timer[rows] = self._push_intervals(len(rows), first=True)
 
     def _push_intervals(self, k: int, first: bool) -> np.ndarray:

@@ -29,6 +29,7 @@ class EnvStage:
     shin_clearance: float | None = None
     swing_height: float | None = None
     fall_penalty: float | None = None
+    still_start: float | None = None
     episode_s: float | None = None
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None

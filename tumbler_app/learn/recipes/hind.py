@@ -1,7 +1,7 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall (shipped), heavy and gains, from the kept resume
+clearance, tiles, taller, swing, lift, long, fall (shipped), heavy, gains and settle, from the kept resume
 state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
 shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change what
 this recipe starts from)."""
@@ -131,8 +131,15 @@ HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.
 # gains stage").
 GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, randomization="wide-robot-gains"), ppo=FALL.ppo)
+# A quarter of hind-robust.pt's falls on 8 cm bumps come before the command, in the rear-up and the
+# 3 s stand that the suites and the app begin with; training draws a walking command from the
+# first step, so standing still on the bumps is rare (docs/decisions.md, "The heavy stage").  The
+# settle stage is the fall stage with half its episodes told to stand for those 3 s first, from
+# the fall state at 176.  Not shipped; in progress.
+SETTLE = Stage("settle", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
+               env=replace(FALL.env, still_start=0.5), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE)
 
 
 def default_config() -> Recipe:

@@ -3,7 +3,8 @@ then taking over mid-stride from recorded hind and front policies), `quad-robust
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
-terrain's, which made quad.pt, then shins and fall from all-levels."""
+terrain's, which made quad.pt, then shins and fall from all-levels, and fall-368 from quad.pt's
+weights."""
 from __future__ import annotations
 
 from dataclasses import replace
