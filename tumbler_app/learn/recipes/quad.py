@@ -40,8 +40,8 @@ TERRAIN = Stage("terrain", 700, init="checkpoints/train/quad-robust-handover/mod
 # The terrain stage's curriculum climbed half a level per 100 iterations, far below the paper's
 # slope20 and uneven8: here envs start on every level, episodes are 10 s (twice the level moves per
 # sample), and a quarter of the envs train without added joint damping, as the suites' robot runs.
-# From the terrain stage's model_200 (its best check).  quad.pt is this stage at 368; its resume
-# state, checkpoints/train/quad-robust-all-levels, has run on to 630.
+# From the terrain stage's model_200 (its best check).  quad.pt was this stage at 368 until fall-368;
+# its resume state, checkpoints/train/quad-robust-all-levels, has run on to 630.
 ALL_LEVELS_ITERATIONS = 368
 ALL_LEVELS = Stage("all-levels", ALL_LEVELS_ITERATIONS, init="checkpoints/train/quad-robust-terrain/model_200.pt",
                    env=replace(TERRAIN.env, **ALL_LEVELS_START, randomization="wide-undamped"),
@@ -59,10 +59,13 @@ SHINS = Stage("shins", 400, init="checkpoints/train/quad-robust-all-levels/model
 FALL = Stage("fall", 400, init="checkpoints/train/quad-robust-all-levels/model_630.pt",
              env=replace(ALL_LEVELS.env, fall_penalty=5.0), ppo=ALL_LEVELS.ppo)
 # The fall stage's tracking failed its survival bar because its init, all-levels 630, already had:
-# quad.pt, all-levels 368, still tracks.  That run kept only its state at 630, so the fall-368
-# stage takes 368's actor from a kept copy of quad.pt (checkpoints/base/quad-all-levels-368.pt,
-# which shipping never overwrites) and the critic from 630, the nearest value function of that run;
-# a shipped file keeps no action std, so the stage sets the one that run logged near 368.
+# all-levels 368, the quad.pt before, still tracks.  That run kept only its state at 630, so the
+# fall-368 stage takes 368's actor from a kept copy of that file (checkpoints/base/
+# quad-all-levels-368.pt, which shipping never overwrites) and the critic from 630, the nearest
+# value function of that run; a shipped file keeps no action std, so the stage sets the one that
+# run logged near 368.  quad.pt is this stage at 63; its resume state,
+# checkpoints/train/quad-robust-fall-368, stopped at 135, with model_63 kept (docs/decisions.md,
+# "quad.pt from quad.pt's own weights with the fall penalty").
 FALL_368 = Stage("fall-368", 400, init="checkpoints/base/quad-all-levels-368.pt",
                  critic_init="checkpoints/train/quad-robust-all-levels/model_630.pt", env=FALL.env,
                  ppo=replace(FALL.ppo, action_std=0.93))
