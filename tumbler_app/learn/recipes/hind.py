@@ -1,8 +1,8 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall (shipped), heavy, gains and settle, from the kept resume
-state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
+clearance, tiles, taller, swing, lift, long, fall, heavy, gains and settle (shipped), from the kept
+resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
 shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change what
 this recipe starts from)."""
 from __future__ import annotations
@@ -113,29 +113,31 @@ LONG = Stage("long", 1000, init="checkpoints/train/hind-robust-tiles/model_778.p
 # Every stage from tiles 778 walked faster and fell more on the bumps: with rewards clipped at 0 a
 # fall costs only the reward it stops, about 2 s of it at gamma 0.99, while the suite counts every
 # fall in 17 s.  The fall stage is the long stage with a penalty on the step an episode ends in a
-# fall (rewards.termination), from the tiles state at 778.  hind-robust.pt is this stage at 176;
-# its resume state, checkpoints/train/hind-robust-fall, stopped at 398, with model_176 kept
-# (docs/decisions.md, "The lift, long and fall stages", "The fall stage shipped").
+# fall (rewards.termination), from the tiles state at 778.  hind-robust.pt was this stage at 176
+# until the settle stage; its resume state, checkpoints/train/hind-robust-fall, stopped at 398, with
+# model_176 kept (docs/decisions.md, "The lift, long and fall stages", "The fall stage shipped").
 FALL = Stage("fall", 1000, init="checkpoints/train/hind-robust-tiles/model_778.pt",
              env=replace(LONG.env, fall_penalty=5.0), ppo=TILES.ppo)
 # The fall stage's walk sped up again after its save at 176, falling more on the bumps
 # (docs/decisions.md, "The fall stage shipped"): the heavy stage doubles the penalty,
-# from the fall state at 176 (hind-robust.pt).  Not shipped; its resume state,
+# from the fall state at 176.  Not shipped; its resume state,
 # checkpoints/train/hind-robust-heavy, stopped at 167 (docs/decisions.md, "The heavy stage").
 HEAVY = Stage("heavy", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, fall_penalty=10.0), ppo=FALL.ppo)
-# hind-robust.pt falls under the robustness suite's Kd x0.5, a robot whose every Kd is halved,
-# which the wide ranges' per-joint draw never makes (sim/randomization.py): the gains stage is the
-# fall stage with the Kp and Kd factors drawn per robot, from the fall state at 176.  Not shipped;
+# Fall 176 falls under the robustness suite's Kd x0.5, a robot whose every Kd is halved, which the
+# wide ranges' per-joint draw never makes (sim/randomization.py): the gains stage is the fall
+# stage with the Kp and Kd factors drawn per robot, from the fall state at 176.  Not shipped;
 # its resume state, checkpoints/train/hind-robust-gains, stopped at 201 (docs/decisions.md, "The
 # gains stage").
 GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
               env=replace(FALL.env, randomization="wide-robot-gains"), ppo=FALL.ppo)
-# A quarter of hind-robust.pt's falls on 8 cm bumps come before the command, in the rear-up and the
+# A quarter of fall 176's falls on 8 cm bumps come before the command, in the rear-up and the
 # 3 s stand that the suites and the app begin with; training draws a walking command from the
 # first step, so standing still on the bumps is rare (docs/decisions.md, "The heavy stage").  The
 # settle stage is the fall stage with half its episodes told to stand for those 3 s first, from
-# the fall state at 176.  Not shipped; in progress.
+# the fall state at 176.  hind-robust.pt is this stage at 148; its resume state,
+# checkpoints/train/hind-robust-settle, stopped at 158, with model_148 kept (docs/decisions.md,
+# "The settle stage").
 SETTLE = Stage("settle", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
                env=replace(FALL.env, still_start=0.5), ppo=FALL.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
