@@ -338,6 +338,11 @@ def test_init_from_another_run(tmp_path):
     assert all(torch.equal(a, b) for a, b in zip(source.alg.critic.parameters(), both.alg.critic.parameters()))
     with pytest.raises(ckpt.CheckpointError, match="no critic"):
         both.init_from(policy_file, critic_from=policy_file)
+    shipped = ckpt.read_checkpoint_file(policy_file)     # `tumbler ship` keeps the network without its std
+    ckpt.save_policy(tmp_path / "shipped.pt", {k: v for k, v in shipped["actor_state"].items()
+                                               if k != "distribution.std_param"}, shipped["meta"])
+    assert both.init_from(tmp_path / "shipped.pt") == "actor (without its action std)"
+    assert all(torch.equal(a, b) for a, b in zip(source.alg.actor.mlp.parameters(), both.alg.actor.mlp.parameters()))
     vanilla = TumblerRunner(StandInEnv(8), train_config(ablation="vanilla"), tmp_path / "v", meta, 1)
     with pytest.raises(ckpt.CheckpointError, match="does not fit"):
         vanilla.init_from(policy_file)
