@@ -6,7 +6,7 @@ from collections import Counter
 import numpy as np
 
 from ..robot.names import CONTACT_BODIES
-from ..sim.env import CONTROL_DT
+from ..sim.env import CONTROL_DT, STILL_START_S
 from ..sim.modes import get_mode, heading_yaw
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
@@ -20,7 +20,7 @@ CHECKPOINT_STEPS = (200, 400, 600, 800, 1000)
 
 
 def paper_terrain_run(policy, mode: str, terrain: str, agents: int, steps: int, seed: int,
-                      command: float = 0.8, settle_s: float = 3.0, friction: float | None = None) -> dict:
+                      command: float = 0.8, settle_s: float = STILL_START_S, friction: float | None = None) -> dict:
     """Fig. 6: walk forward at `command` m/s; an agent fails once trunk, hip, thigh or calf touch
     the ground.  Success at each checkpoint step = agents not failed by then.  Bipedal agents
     start on four legs and are given settle_s to stand before the command starts.  friction: every

@@ -41,7 +41,8 @@ COMMAND_LIMITS = np.array([2.0, 2.0, 2.0])
 # starts are already standing: rearing up is easy, balancing is where the samples go
 # (docs/decisions.md, "Reset shares").
 RESET_SHARES = {"quad": (0.8, 0.1, 0.1), "hind": (0.4, 0.5, 0.1), "front": (0.4, 0.5, 0.1)}
-# the bipedal suites stand this long before their command (eval/paper.py settle_s)
+# a bipedal run stands this long before its first command: the paper suite (eval/paper.py) and
+# the still starts
 STILL_START_S = 3.0
 
 
