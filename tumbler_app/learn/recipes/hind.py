@@ -1,10 +1,10 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall, heavy, gains and settle (shipped), from the kept
-resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt
-shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change what
-this recipe starts from)."""
+clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped) and still, from
+the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of
+the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
+change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -140,8 +140,14 @@ GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.
 # "The settle stage").
 SETTLE = Stage("settle", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
                env=replace(FALL.env, still_start=0.5), ppo=FALL.ppo)
+# Run on, the settle stage's walk sped up again and it lost the bumps (docs/decisions.md, "The
+# settle stage"): an episode told to stand earns nothing for speed, so the still stage tells three
+# in four to stand first, from the settle state at 148, with another seed.  Not shipped; in progress.
+STILL = Stage("still", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+              env=replace(SETTLE.env, still_start=0.75), ppo=SETTLE.ppo, seed=1)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
-               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE)
+               SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
+               STILL)
 
 
 def default_config() -> Recipe:
