@@ -52,6 +52,8 @@ def test_set_overrides_one_stage_or_all_and_validates():
     (["--recipe", "front", "--set", "ppo.action_std_final=0.2"], "action_std_final needs an action_std"),
     (["--recipe", "front", "--set", "ppo.action_std=0.3", "--set", "ppo.action_std_final=0.9"],
      "must lie in (0, action_std]"),
+    (["--recipe", "hind", "--stage", "getup", "--set", "getup.critic_init=checkpoints/base/quad-all-levels-368.pt"],
+     "critic_init needs init to be a file, not 'previous'"),
     (["--recipe", "dance"], "unknown recipe 'dance'"),
     (["--stage", "flat"], "need --recipe"),
     (["--recipe", "hind", "--set", "env.randomization=huge"], "unknown randomization"),

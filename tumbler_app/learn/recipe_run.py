@@ -69,6 +69,9 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
         raise UsageError(f"stage {stage.name}: {exc}") from None
     if stage.init not in ("fresh", "previous") and not _path(stage.init).is_file():
         raise UsageError(f"stage {stage.name}: init {stage.init}: no such file")
+    if stage.critic_init is not None and stage.init in ("fresh", "previous"):
+        # it only stands in for the critic a policy file lacks; elsewhere it would silently replace one
+        raise UsageError(f"stage {stage.name}: critic_init needs init to be a file, not {stage.init!r}")
     if stage.critic_init is not None and not _path(stage.critic_init).is_file():
         raise UsageError(f"stage {stage.name}: critic_init {stage.critic_init}: no such file")
     if stage.init == "previous" and recipe.stages.index(stage) == 0:
