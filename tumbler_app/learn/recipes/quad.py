@@ -3,8 +3,8 @@ then taking over mid-stride from recorded hind and front policies), `quad-robust
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
-terrain's, which made quad.pt, then shins and fall from all-levels, and fall-368 from quad.pt's
-weights."""
+terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
+weights, and calm from fall-368."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -69,7 +69,13 @@ FALL = Stage("fall", 400, init="checkpoints/train/quad-robust-all-levels/model_6
 FALL_368 = Stage("fall-368", 400, init="checkpoints/base/quad-all-levels-368.pt",
                  critic_init="checkpoints/train/quad-robust-all-levels/model_630.pt", env=FALL.env,
                  ppo=replace(FALL.ppo, action_std=0.93))
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368)
+# fall-368's action std rose from 0.93 past 1.0 as its walk slowed: the suites run the mean action,
+# and the policy was learning to hold up under noise it never meets there.  The calm stage is
+# fall-368 with the std's ceiling falling from 0.7 to 0.4, from its state at 63.  Not shipped; in
+# progress.
+CALM = Stage("calm", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt", env=FALL_368.env,
+             ppo=replace(FALL_368.ppo, action_std=0.7, action_std_final=0.4))
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM)
 
 
 def default_config() -> Recipe:
