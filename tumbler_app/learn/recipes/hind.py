@@ -142,7 +142,8 @@ SETTLE = Stage("settle", 1000, init="checkpoints/train/hind-robust-fall/model_17
                env=replace(FALL.env, still_start=0.5), ppo=FALL.ppo)
 # Run on, the settle stage's walk sped up again and it lost the bumps (docs/decisions.md, "The
 # settle stage"): an episode told to stand earns nothing for speed, so the still stage tells three
-# in four to stand first, from the settle state at 148, with another seed.  Not shipped; in progress.
+# in four to stand first, from the settle state at 148, with another seed.  Not shipped; its resume
+# state, checkpoints/train/hind-robust-still, stopped at 130 (docs/decisions.md, "The still stage").
 STILL = Stage("still", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
               env=replace(SETTLE.env, still_start=0.75), ppo=SETTLE.ppo, seed=1)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
