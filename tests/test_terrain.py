@@ -232,6 +232,19 @@ def test_robot_gains_draw_one_kp_and_one_kd_factor_per_robot():
     assert ratios["wide-robot-gains"].min() >= 0.5 - 1e-9 and ratios["wide-robot-gains"].max() <= 2.0 + 1e-9
 
 
+def test_slippery_floors_are_a_share_of_the_envs_and_reach_the_models():
+    """wide-slippery draws about 0.3 of the floors from U(0.2, 0.35), the rest as wide does; the
+    drawn friction is the one the env's model carries."""
+    env = TumblerEnv(EnvConfig(mode="hind", num_envs=400, threads=1, seed=4, randomization="wide-slippery"))
+    mu = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models])
+    np.testing.assert_allclose(mu, env.dr.friction)
+    assert mu.min() >= 0.2 and mu.max() <= 1.25
+    low = (mu <= 0.35).mean()     # wide alone puts 0.14 of the floors there
+    assert 0.33 < low < 0.47
+    wide = TumblerEnv(EnvConfig(mode="hind", num_envs=400, threads=1, seed=4, randomization="wide"))
+    assert (wide.dr.friction <= 0.35).mean() < 0.22
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

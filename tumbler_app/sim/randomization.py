@@ -13,7 +13,8 @@ latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
   Go1 randomize (frictionloss, armature), widened to cover other published Go1 models;
   motor strength U(0.8, 1.2): Walk These Ways; latency 0-20 ms: the Go1 loop's ~12 ms plus margin.
 WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping;
-WIDE_ROBOT_GAINS is WIDE with the Kp and Kd factors drawn per robot, as Walk These Ways draws them.
+WIDE_ROBOT_GAINS is WIDE with the Kp and Kd factors drawn per robot, as Walk These Ways draws them;
+WIDE_SLIPPERY is WIDE with a share of the floors drawn from the bottom of its friction range.
 """
 from __future__ import annotations
 
@@ -42,6 +43,7 @@ class RandomizationRanges:
     armature_scale: tuple = (1.0, 1.0)
     undamped_share: float = 0.0        # envs that keep the model's own joint damping
     gains_per_robot: bool = False      # one Kp and one Kd factor for all twelve joints of a robot
+    slippery_share: float = 0.0        # floors drawn from SLIPPERY_FRICTION instead of `friction`
 
 
 NARROW = RandomizationRanges()
@@ -55,7 +57,12 @@ WIDE_UNDAMPED = replace(WIDE, undamped_share=0.25)
 # Twelve factors drawn per joint average out: a robot whose every Kd is halved, the robustness
 # suite's condition, is never drawn.  Walk These Ways draws one Kp and one Kd factor per robot.
 WIDE_ROBOT_GAINS = replace(WIDE, gains_per_robot=True)
-RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS}
+# Drawn from U(0.2, 1.25), one floor in twenty is as slippery as the robustness suite's 0.25, the
+# condition hind-robust.pt fails most; a share drawn from the range's bottom practises it more.
+SLIPPERY_FRICTION = (0.2, 0.35)
+WIDE_SLIPPERY = replace(WIDE, slippery_share=0.3)
+RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS,
+          "wide-slippery": WIDE_SLIPPERY}
 TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 
@@ -100,6 +107,9 @@ class DomainRandomization:
         u = self.rng.uniform
         k = len(rows)
         self.friction[rows] = u(*r.friction, k)
+        if r.slippery_share > 0:       # drawn only when asked for, so the other ranges keep their stream
+            slippery = rows[self.rng.random(k) < r.slippery_share]
+            self.friction[slippery] = u(*SLIPPERY_FRICTION, len(slippery))
         self.trunk_mass_offset[rows] = u(*r.trunk_mass_kg, k)
         self.trunk_com_offset[rows] = u(-r.trunk_com_m, r.trunk_com_m, (k, 3))
         self.motor_strength[rows] = u(*r.motor_strength, (k, 12))

@@ -1,10 +1,10 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped) and still, from
-the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of
-the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not
-change what this recipe starts from)."""
+clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still and grip,
+from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the
+weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt
+does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -146,9 +146,15 @@ SETTLE = Stage("settle", 1000, init="checkpoints/train/hind-robust-fall/model_17
 # state, checkpoints/train/hind-robust-still, stopped at 130 (docs/decisions.md, "The still stage").
 STILL = Stage("still", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
               env=replace(SETTLE.env, still_start=0.75), ppo=SETTLE.ppo, seed=1)
+# hind-robust.pt falls most on the robustness suite's slippery floor (friction 0.25), which the
+# wide ranges draw for one robot in twenty: the grip stage is the settle stage with three in ten
+# floors drawn from the bottom of the range (sim/randomization.py WIDE_SLIPPERY), from the settle
+# state at 148.  Not shipped; in progress.
+GRIP = Stage("grip", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+             env=replace(SETTLE.env, randomization="wide-slippery"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL)
+               STILL, GRIP)
 
 
 def default_config() -> Recipe:
