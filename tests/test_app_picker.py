@@ -116,22 +116,74 @@ def _paper_card(mode: str, **success) -> dict:
     return {"mode": mode, "iterations": 10, "eval": {"paper": {"terrains": terrains}}}
 
 
-def test_a_terrain_where_another_file_measured_better_suggests_it(tmp_path, port, monkeypatch):
+@pytest.fixture
+def two_hind(tmp_path):
+    """hind.pt, the default, measured better on flat ground; robust/hind.pt on the bumps."""
     write_untrained_checkpoint(tmp_path, "hind", seed=1)
     write_untrained_checkpoint(tmp_path, "quad", seed=2)
     (tmp_path / "hind.json").write_text(json.dumps(_paper_card("hind", plane=0.97, uneven4=0.14)))
     write_untrained_checkpoint(tmp_path / "robust", "hind", seed=3)
     (tmp_path / "robust" / "hind.json").write_text(json.dumps(_paper_card("hind", plane=0.88, uneven4=0.44)))
-    app = TumblerApp(load_all(tmp_path), "hind", "plane", port=port)
+    return tmp_path
+
+
+def _hind_file(app) -> str:
+    assert app.checkpoints["hind"].path == app.sim.policies["hind"].source     # the policy driving is the one shown
+    assert app.panel.checkpoint_pickers["hind"].value == app.panel._label(app.checkpoints["hind"].path)
+    return app.panel._label(app.checkpoints["hind"].path)
+
+
+def test_the_terrain_picks_the_file_that_measured_best_there(two_hind, port, monkeypatch):
+    app = TumblerApp(load_all(two_hind), "hind", "plane", port=port)
     shown = []
     monkeypatch.setattr(app.notifier, "show", lambda title, body, **kw: shown.append((title, body)))
     try:
+        assert app.panel.fit_checkpoint.value is True and _hind_file(app) == "hind.pt"
+        for _ in range(5):
+            app.tick()
         app._set_terrain("uneven4")
+        assert _hind_file(app) == "robust/hind.pt"
+        assert shown[-1][0] == "Hind legs now on robust/hind.pt"
+        assert "0.44" in shown[-1][1] and "hind.pt: 0.14" in shown[-1][1]
+        app.tick()
+        assert app.last_report.mode == "hind" and [e.kind for e in app.events].count("reset") == 2   # start, terrain
+        app._set_terrain("hills")          # measured by neither card: the file in use stays
+        assert _hind_file(app) == "robust/hind.pt"
+        app._set_terrain("plane")          # the default is the better one on flat ground again
+        assert _hind_file(app) == "hind.pt" and shown[-1][0] == "Hind legs now on hind.pt"
+        # unticked, a terrain only suggests the other file
+        app.set_fit_checkpoint(False)
+        shown.clear()
+        app._set_terrain("uneven4")
+        assert _hind_file(app) == "hind.pt"
         tips = [body for title, body in shown if title.startswith("A better hind policy")]
         assert len(tips) == 1 and "robust/hind.pt" in tips[0] and "0.44" in tips[0] and "0.14" in tips[0]
-        shown.clear()
-        app._set_terrain("plane")          # the file in use is the better one on flat ground
-        app._set_terrain("hills")          # measured by neither card
-        assert not [t for t, _ in shown if t.startswith("A better")]
+        app.set_fit_checkpoint(True)       # ticked again, it applies at once
+        assert _hind_file(app) == "robust/hind.pt"
+    finally:
+        app.close()
+
+
+def test_a_file_picked_by_hand_stays_whatever_the_terrain(two_hind, port):
+    app = TumblerApp(load_all(two_hind), "hind", "uneven4", port=port)
+    try:
+        assert _hind_file(app) == "robust/hind.pt"          # a server started on the bumps starts on it
+        pick(app, "hind", "hind.pt")
+        app.tick()
+        assert _hind_file(app) == "hind.pt" and app.panel.fit_checkpoint.value is False
+        app._set_terrain("plane")
+        app._set_terrain("uneven4")
+        assert _hind_file(app) == "hind.pt"
+    finally:
+        app.close()
+
+
+def test_switching_mode_on_the_bumps_rears_up_on_the_better_file(two_hind, port):
+    app = TumblerApp(load_all(two_hind), "quad", "uneven4", port=port)
+    try:
+        assert _hind_file(app) == "hind.pt"            # not fitted until the mode is used
+        app._set_mode("hind")
+        assert _hind_file(app) == "robust/hind.pt"
+        assert app.sim.pending_mode == "hind" or app.sim.mode == "hind"
     finally:
         app.close()

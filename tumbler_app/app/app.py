@@ -22,7 +22,7 @@ from .inbox import Inbox
 from .notices import Notifier
 from .pacing import RateMeter, RealTimeClock, check_speed, ticks_for
 from .panel import ControlPanel, PanelActions
-from .policies import ModeCheckpoint, better_for_terrain, load_file, survey
+from .policies import MODE_LABELS, ModeCheckpoint, better_for_terrain, load_file, paper_success, survey
 from .readouts import LoopStatus, Readouts
 from .replay import FALL_LEAD_S, LiveSnapshot, Replay, ReplayBuffer
 from .rerun_log import RerunLogger
@@ -69,6 +69,7 @@ class TumblerApp:
                  host: str = "127.0.0.1", port: int = 8080, rerun: RerunLogger | None = None,
                  checkpoint_dir: Path | None = None, compare: ModeCheckpoint | None = None):
         self.checkpoints = checkpoints
+        self.default_checkpoints = dict(checkpoints)   # the files the server started with, one per mode
         self.rerun = rerun or RerunLogger("off", "")
         policies = {m: e.policy for m, e in checkpoints.items() if e.available}
         self.sim = LiveSimulation(policies, mode, terrain)   # before the server: fail before binding
@@ -92,6 +93,7 @@ class TumblerApp:
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else \
             Path(next(iter(checkpoints.values())).path).parent
         self.checkpoint_files = survey(self.checkpoint_dir)
+        self.fit_checkpoints = True    # "best policy for the terrain": the panel's box, ticked at start
         self.panel = ControlPanel(self.server, self.notifier, self._actions(), dict(checkpoints), mode, terrain,
                                   self.checkpoint_files, self.checkpoint_dir,
                                   compare=compare.path if compare is not None else None)
@@ -123,6 +125,7 @@ class TumblerApp:
         self._replay_drawn = -1                # frame index last drawn / shown in the readouts
         self._replay_readout = -1
         self.server.scene.on_click()(self.on_scene_click)
+        self._fit_checkpoint(mode)     # `--terrain uneven8` starts on the file that measured best there
         if compare is not None:
             self.set_compare(compare)
 
@@ -149,6 +152,7 @@ class TumblerApp:
             leave_replay=lambda: post("leave replay", self.leave_replay),
             pick_checkpoint=self.pick_checkpoint,
             set_compare=self.pick_compare,
+            set_fit_checkpoint=lambda on: post("best policy for the terrain", live(lambda: self.set_fit_checkpoint(on))),
         )
 
     # --- side by side ---------------------------------------------------------------------
@@ -199,6 +203,10 @@ class TumblerApp:
         A file that does not load, or holds another mode's policy, is refused with the reason and
         the policy in use keeps running.  True when the swap was queued."""
         entry = load_file(mode, Path(path))
+        if entry.available and self.fit_checkpoints:
+            # a file picked by hand stays, whatever the terrain
+            self.inbox.post("best policy for the terrain off", lambda: self.panel.show_fit_checkpoints(False))
+            self.fit_checkpoints = False
         if not entry.available:
             in_use = self.checkpoints[mode]
             keeps = f"{in_use.path.name} stays in use" if in_use.available else "the mode stays unavailable"
@@ -277,6 +285,7 @@ class TumblerApp:
             (scene or self.scene).show_push(np.asarray(data["at"], dtype=float), kick)
 
     def _set_mode(self, mode: str) -> None:
+        self._fit_checkpoint(mode)
         self.sim.set_mode(mode)
         self.panel.show_mode(self.sim.mode)
         refused = self.compare.set_mode(mode) if self.compare is not None else None
@@ -290,20 +299,46 @@ class TumblerApp:
                 self.compare.set_terrain(self.sim.terrain)
         finally:
             self.panel.terrain.value = self.sim.terrain   # a failed change shows the terrain in use
-        self._suggest_checkpoint()
+        self._fit_checkpoint(self.sim.mode)
 
-    def _suggest_checkpoint(self) -> None:
-        """On a terrain where another file of the active mode measured clearly better (its card's
-        paper suite), say so: the default policies are the flat-ground ones."""
-        mode, terrain = self.sim.mode, self.sim.terrain
-        found = better_for_terrain(mode, terrain, self.checkpoints[mode], self.checkpoint_files)
-        if found is None:
+    def set_fit_checkpoint(self, on: bool) -> None:
+        """The "best policy for the terrain" box (loop thread); ticked, it applies at once."""
+        self.fit_checkpoints = bool(on)
+        if self.fit_checkpoints:
+            self._fit_checkpoint(self.sim.mode)
+
+    def _fit_checkpoint(self, mode: str) -> None:
+        """Drive `mode` with the file whose card's paper suite measured clearly best on this
+        terrain: the default files are the flat-ground ones, so on uneven ground the hind legs
+        would fall.  The mode's default file stays unless another beats it by the margin; on a
+        terrain no card measured, the file in use stays.  With the box unticked, only suggest it."""
+        terrain, in_use, default = self.sim.terrain, self.checkpoints[mode], self.default_checkpoints[mode]
+        if not self.fit_checkpoints:
+            found = better_for_terrain(mode, terrain, in_use, self.checkpoint_files)
+            if found is not None:
+                f, value, current = found
+                now = f"{current:.2f}" if current is not None else "not measured"
+                self.notifier.show(f"A better {mode} policy for {terrain}",
+                                   f"{f.label} stayed up in {value:.2f} of its paper-suite runs on {terrain} "
+                                   f"(the one in use: {now}). Pick it under Checkpoints, or compare side by side.",
+                                   color="blue", seconds=10.0)
             return
-        f, value, current = found
-        now = f"{current:.2f}" if current is not None else "not measured"
-        self.notifier.show(f"A better {mode} policy for {terrain}",
-                           f"{f.label} stayed up in {value:.2f} of its paper-suite runs on {terrain} "
-                           f"(the one in use: {now}). Pick it under Checkpoints, or compare side by side.",
+        found = better_for_terrain(mode, terrain, default, self.checkpoint_files)
+        if found is not None:
+            target, value = load_file(mode, found[0].path), found[1]
+        elif default.available and paper_success(default.card, terrain) is not None:
+            target, value = default, paper_success(default.card, terrain)
+        else:
+            return
+        if not target.available or (in_use.available and target.path.resolve() == in_use.path.resolve()):
+            return
+        before = paper_success(in_use.card, terrain) if in_use.available else None
+        was = f"{self.panel._label(in_use.path)}: {before:.2f}" if before is not None else \
+            f"{self.panel._label(in_use.path)}: not measured" if in_use.available else "none in use"
+        self._use_checkpoint(target)
+        self.notifier.show(f"{MODE_LABELS[mode]} now on {self.panel._label(target.path)}",
+                           f"the file that stayed up best on {terrain} in the paper suite ({value:.2f} at step "
+                           f"1000; {was}). Untick \"Best policy for the terrain\" to keep one file.",
                            color="blue", seconds=10.0)
 
     def set_speed(self, speed: float) -> None:

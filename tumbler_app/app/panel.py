@@ -47,6 +47,7 @@ class PanelActions:
     leave_replay: Callable[[], None] = lambda: None
     pick_checkpoint: Callable[[str, Path], None] = lambda mode, path: None
     set_compare: Callable[[Path | None], None] = lambda path: None   # None: side by side off
+    set_fit_checkpoint: Callable[[bool], None] = lambda on: None
 
 
 class ControlPanel:
@@ -225,6 +226,14 @@ class ControlPanel:
             self.compare_picker.options = list(self._compare_files)
         self.compare_picker.value = label
 
+    def _fit_ticked(self, event) -> None:
+        if event.client is None:      # the loop unticking it (show_fit_checkpoints)
+            return
+        self.actions.set_fit_checkpoint(bool(self.fit_checkpoint.value))
+
+    def show_fit_checkpoints(self, on: bool) -> None:
+        self.fit_checkpoint.value = on
+
     def _picked(self, mode: str, event) -> None:
         if event.client is None:      # the loop setting the dropdown back (show_checkpoint)
             return
@@ -258,6 +267,11 @@ class ControlPanel:
         with gui.add_folder("Simulation"):
             self.terrain = gui.add_dropdown("Terrain", options=list(TERRAINS), initial_value=terrain)
             self.terrain.on_update(self._guard("terrain change")(lambda _: self.actions.set_terrain(self._terrain())))
+            self.fit_checkpoint = gui.add_checkbox(
+                "Best policy for the terrain", initial_value=True,
+                hint="Drive each mode with the checkpoint whose paper-suite figures are best on this terrain "
+                     "(the default files are the flat-ground ones); picking a file by hand unticks it.")
+            self.fit_checkpoint.on_update(self._guard("best policy for the terrain")(self._fit_ticked))
             self.speed = gui.add_dropdown("Speed (x real time)", options=[f"{s:g}x" for s in SPEEDS],
                                           initial_value="1x")
             self.speed.on_update(self._guard("speed")(lambda _: self.actions.set_speed(self._speed())))
