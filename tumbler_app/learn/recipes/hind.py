@@ -1,10 +1,10 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still and grip,
-from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the
-weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt
-does not change what this recipe starts from)."""
+clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip and
+resettle, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt,
+the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
+hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -152,9 +152,16 @@ STILL = Stage("still", 1000, init="checkpoints/train/hind-robust-settle/model_14
 # state at 148.  Not shipped; in progress.
 GRIP = Stage("grip", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, randomization="wide-slippery"), ppo=SETTLE.ppo)
+# Every run from settle 148 (still, grip) swung between a fast and a slow walk within 30
+# iterations, the bumps lost in the fast phases (docs/decisions.md, "The still stage"): the
+# resettle stage is the settle stage again from its state at 148, with another seed, to be saved
+# often and picked among on a seed the bars do not use.  Not shipped; in progress.
+RESETTLE = Stage("resettle", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+                 env=SETTLE.env, ppo=SETTLE.ppo, seed=2)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP)
+               STILL, GRIP,
+               RESETTLE)
 
 
 def default_config() -> Recipe:
