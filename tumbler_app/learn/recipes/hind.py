@@ -149,7 +149,8 @@ STILL = Stage("still", 1000, init="checkpoints/train/hind-robust-settle/model_14
 # hind-robust.pt falls most on the robustness suite's slippery floor (friction 0.25), which the
 # wide ranges draw for one robot in twenty: the grip stage is the settle stage with three in ten
 # floors drawn from the bottom of the range (sim/randomization.py WIDE_SLIPPERY), from the settle
-# state at 148.  Not shipped; in progress.
+# state at 148.  Not shipped; its resume state, checkpoints/train/hind-robust-grip, stopped at 104
+# (docs/decisions.md, "The calm and grip stages").
 GRIP = Stage("grip", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, randomization="wide-slippery"), ppo=SETTLE.ppo)
 # Every run from settle 148 (still, grip) swung between a fast and a slow walk within 30

@@ -71,8 +71,9 @@ FALL_368 = Stage("fall-368", 400, init="checkpoints/base/quad-all-levels-368.pt"
                  ppo=replace(FALL.ppo, action_std=0.93))
 # fall-368's action std rose from 0.93 past 1.0 as its walk slowed: the suites run the mean action,
 # and the policy was learning to hold up under noise it never meets there.  The calm stage is
-# fall-368 with the std's ceiling falling from 0.7 to 0.4, from its state at 63.  Not shipped; in
-# progress.
+# fall-368 with the std's ceiling falling from 0.7 to 0.4, from its state at 63.  Not shipped: the
+# walk sped up and fell more on the bumps; its resume state, checkpoints/train/quad-robust-calm,
+# stopped at 92 (docs/decisions.md, "The calm and grip stages").
 CALM = Stage("calm", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt", env=FALL_368.env,
              ppo=replace(FALL_368.ppo, action_std=0.7, action_std_final=0.4))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM)
