@@ -57,8 +57,8 @@ WIDE_UNDAMPED = replace(WIDE, undamped_share=0.25)
 # Twelve factors drawn per joint average out: a robot whose every Kd is halved, the robustness
 # suite's condition, is never drawn.  Walk These Ways draws one Kp and one Kd factor per robot.
 WIDE_ROBOT_GAINS = replace(WIDE, gains_per_robot=True)
-# Drawn from U(0.2, 1.25), one floor in twenty is as slippery as the robustness suite's 0.25, the
-# condition hind-robust.pt fails most; a share drawn from the range's bottom practises it more.
+# Drawn from U(0.2, 1.25), one floor in twenty is as slippery as the robustness suite's 0.25; a
+# share drawn from the range's bottom practises it more.
 SLIPPERY_FRICTION = (0.2, 0.35)
 WIDE_SLIPPERY = replace(WIDE, slippery_share=0.3)
 RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS,
