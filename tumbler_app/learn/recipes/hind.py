@@ -156,7 +156,9 @@ GRIP = Stage("grip", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # Every run from settle 148 (still, grip) swung between a fast and a slow walk within 30
 # iterations, the bumps lost in the fast phases (docs/decisions.md, "The still stage"): the
 # resettle stage is the settle stage again from its state at 148, with another seed, to be saved
-# often and picked among on a seed the bars do not use.  Not shipped; in progress.
+# often and picked among on a seed the bars do not use.  Not shipped: no save came near 148; its
+# resume state, checkpoints/train/hind-robust-resettle, stopped at 180 (docs/decisions.md, "The
+# resettle stage").
 RESETTLE = Stage("resettle", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
                  env=SETTLE.env, ppo=SETTLE.ppo, seed=2)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
