@@ -1,10 +1,10 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip and
-resettle, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt,
-the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
-hind.pt does not change what this recipe starts from)."""
+clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
+resettle and high, from the kept resume state of the flat-ground hind policy
+(checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
+kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -161,10 +161,16 @@ GRIP = Stage("grip", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # resettle stage").
 RESETTLE = Stage("resettle", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
                  env=SETTLE.env, ppo=SETTLE.ppo, seed=2)
+# In every run from settle 148 the objective's gradient pointed to a faster walk: on the uneven
+# tiles the curriculum keeps most envs near 5 cm, where a fast walk rarely falls, and 8 cm, the
+# paper's uneven8, is only the top level.  The high stage is the settle stage with uneven tiles of
+# 4-10 cm, so 8 cm is a middle level, from the settle state at 148.  Not shipped; in progress.
+HIGH = Stage("high", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+             env=replace(SETTLE.env, uneven_cm=(4.0, 10.0)), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP,
-               RESETTLE)
+               RESETTLE, HIGH)
 
 
 def default_config() -> Recipe:
