@@ -164,6 +164,27 @@ def test_the_terrain_picks_the_file_that_measured_best_there(two_hind, port, mon
         app.close()
 
 
+def test_a_terrain_where_no_file_holds_up_says_so(two_hind, port, monkeypatch):
+    card = _paper_card("hind", plane=0.97, uneven4=0.14, soft=0.0)
+    (two_hind / "hind.json").write_text(json.dumps(card))
+    app = TumblerApp(load_all(two_hind), "hind", "plane", port=port)
+    shown = []
+    monkeypatch.setattr(app.notifier, "show", lambda title, body, **kw: shown.append((title, body)))
+    try:
+        app._set_terrain("soft")
+        assert _hind_file(app) == "hind.pt"
+        assert [t for t, _ in shown] == ["Hind legs fall on soft"] and "0.00" in shown[0][1]
+        shown.clear()
+        app._set_terrain("uneven4")        # robust/hind.pt: 0.44, also under half
+        assert _hind_file(app) == "robust/hind.pt"
+        assert [t for t, _ in shown] == ["Hind legs fall on uneven4", "Hind legs now on robust/hind.pt"]
+        shown.clear()
+        app._set_terrain("plane")
+        assert [t for t, _ in shown] == ["Hind legs now on hind.pt"]
+    finally:
+        app.close()
+
+
 def test_a_file_picked_by_hand_stays_whatever_the_terrain(two_hind, port):
     app = TumblerApp(load_all(two_hind), "hind", "uneven4", port=port)
     try:

@@ -64,6 +64,10 @@ def _viser_event_race(server: viser.ViserServer, exc: RuntimeError) -> bool:
     return True
 
 
+# a terrain where the mode's best file stays up in fewer of its paper-suite runs gets a warning
+WEAK_ON_TERRAIN = 0.5
+
+
 class TumblerApp:
     def __init__(self, checkpoints: dict[str, ModeCheckpoint], mode: str, terrain: str,
                  host: str = "127.0.0.1", port: int = 8080, rerun: RerunLogger | None = None,
@@ -330,6 +334,12 @@ class TumblerApp:
             target, value = default, paper_success(default.card, terrain)
         else:
             return
+        if value < WEAK_ON_TERRAIN:
+            # no file of this mode holds up here: say so, rather than let the falls look like a bug
+            self.notifier.show(f"{MODE_LABELS[mode]} fall on {terrain}",
+                               f"the best {mode} file measured stays up in {value:.2f} of its paper-suite runs here; "
+                               f"after a fall the quad policy gets the robot up and it tries again.",
+                               color="yellow", seconds=10.0)
         if not target.available or (in_use.available and target.path.resolve() == in_use.path.resolve()):
             return
         before = paper_success(in_use.card, terrain) if in_use.available else None
