@@ -164,7 +164,9 @@ RESETTLE = Stage("resettle", 1000, init="checkpoints/train/hind-robust-settle/mo
 # In every run from settle 148 the objective's gradient pointed to a faster walk: on the uneven
 # tiles the curriculum keeps most envs near 5 cm, where a fast walk rarely falls, and 8 cm, the
 # paper's uneven8, is only the top level.  The high stage is the settle stage with uneven tiles of
-# 4-10 cm, so 8 cm is a middle level, from the settle state at 148.  Not shipped; in progress.
+# 4-10 cm, so 8 cm is a middle level, from the settle state at 148.  Not shipped: flat-ground
+# survival fell and the walk sped up by 108; its resume state, checkpoints/train/hind-robust-high,
+# stopped at 110 (docs/decisions.md, "The high stage").
 HIGH = Stage("high", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, uneven_cm=(4.0, 10.0)), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
