@@ -171,8 +171,7 @@ HIGH = Stage("high", 1000, init="checkpoints/train/hind-robust-settle/model_148.
              env=replace(SETTLE.env, uneven_cm=(4.0, 10.0)), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP,
-               RESETTLE, HIGH)
+               STILL, GRIP, RESETTLE, HIGH)
 
 
 def default_config() -> Recipe:
