@@ -330,9 +330,9 @@ class TumblerApp:
         found = better_for_terrain(mode, terrain, default, self.checkpoint_files)
         if found is not None:
             target, value = load_file(mode, found[0].path), found[1]
-        elif default.available and paper_success(default.card, terrain) is not None:
-            target, value = default, paper_success(default.card, terrain)
         else:
+            target, value = default, paper_success(default.card, terrain) if default.available else None
+        if value is None:
             return
         if value < WEAK_ON_TERRAIN:
             # no file of this mode holds up here: say so, rather than let the falls look like a bug
@@ -342,9 +342,10 @@ class TumblerApp:
                                color="yellow", seconds=10.0)
         if not target.available or (in_use.available and target.path.resolve() == in_use.path.resolve()):
             return
-        before = paper_success(in_use.card, terrain) if in_use.available else None
-        was = f"{self.panel._label(in_use.path)}: {before:.2f}" if before is not None else \
-            f"{self.panel._label(in_use.path)}: not measured" if in_use.available else "none in use"
+        was = "none in use"
+        if in_use.available:
+            before = paper_success(in_use.card, terrain)
+            was = f"{self.panel._label(in_use.path)}: " + (f"{before:.2f}" if before is not None else "not measured")
         self._use_checkpoint(target)
         self.notifier.show(f"{MODE_LABELS[mode]} now on {self.panel._label(target.path)}",
                            f"the file that stayed up best on {terrain} in the paper suite ({value:.2f} at step "
