@@ -2,7 +2,7 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle and high, from the kept resume state of the flat-ground hind policy
+resettle, high and plateau, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -169,9 +169,15 @@ RESETTLE = Stage("resettle", 1000, init="checkpoints/train/hind-robust-settle/mo
 # stopped at 110 (docs/decisions.md, "The high stage").
 HIGH = Stage("high", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, uneven_cm=(4.0, 10.0)), ppo=SETTLE.ppo)
+# The high stage held the slow walk on the bumps for 40 iterations but lost flat-ground survival,
+# with one env in eighteen on flat tiles and none on bumps under 4 cm (docs/decisions.md, "The high
+# stage"): the plateau stage is the high stage with four times the flat tiles, from the settle state
+# at 148.  In progress.
+PLATEAU = Stage("plateau", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+                env=replace(HIGH.env, tile_weights=(4, 1, 8, 4, 3, 1)), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU)
 
 
 def default_config() -> Recipe:
