@@ -172,7 +172,8 @@ HIGH = Stage("high", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # The high stage held the slow walk on the bumps for 40 iterations but lost flat-ground survival,
 # with one env in eighteen on flat tiles and none on bumps under 4 cm (docs/decisions.md, "The high
 # stage"): the plateau stage is the high stage with four times the flat tiles, from the settle state
-# at 148.  In progress.
+# at 148.  Not shipped: the walk sped up by 19 and the bumps were lost; its resume state,
+# checkpoints/train/hind-robust-plateau, stopped at 92 (docs/decisions.md, "The plateau stage").
 PLATEAU = Stage("plateau", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
                 env=replace(HIGH.env, tile_weights=(4, 1, 8, 4, 3, 1)), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
