@@ -352,6 +352,22 @@ def training_lr(path):
     return ckpt.load_training_checkpoint(path)["optimizer_state_dict"]["param_groups"][0]["lr"]
 
 
+@pytest.mark.parametrize("schedule", ["adaptive", "fixed"])
+def test_a_fixed_schedule_keeps_the_learning_rate(tmp_path, schedule):
+    """The adaptive-KL schedule moves a fresh network's small step at once; a fixed one never does."""
+    meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 16, "terrain": "plane", "seed": 0,
+            "iterations": 3}
+    runner = TumblerRunner(StandInEnv(16), train_config(learning_rate=1e-5, schedule=schedule), tmp_path, meta, 3,
+                           save_minutes=0.0, keep=1)
+    runner.learn(3)
+    runner.save_checkpoint()
+    rates = [json.loads(line)["learning_rate"] for line in (tmp_path / "history.jsonl").read_text().splitlines()]
+    if schedule == "fixed":
+        assert rates == [1e-5] * 3 and training_lr(tmp_path / "model_3.pt") == 1e-5
+    else:
+        assert rates[-1] != 1e-5, rates
+
+
 def test_train_cli_rejects_bad_values(tmp_path, capsys):
     for argv in (["--num-envs", "0"], ["--iterations", "-3"], ["--beta", "1.5"], ["--threads", "0"],
                  ["--save-minutes", "0"], ["--keep", "0"]):
@@ -448,7 +464,8 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     common = ["train", "--recipe", "quad", "--stage", "comedown", "--run-dir", str(tmp_path), "--threads", "1",
               "--set", "num_envs=16", "--set", "comedown.init=fresh", "--set", "env.reset_shares=[0.5, 0.4, 0.1]",
               "--set", "env.biped_tilt=[0.3, 1.0]", "--set", "env.fallen_tilt=[0.5, 1.0]", "--set", "env.episode_s=6",
-              "--set", "ppo.learning_rate=2e-4", "--set", "env.righting=2", "--set", "ppo.mirror=0.1"]
+              "--set", "ppo.learning_rate=2e-4", "--set", "env.righting=2", "--set", "ppo.mirror=0.1",
+              "--set", "ppo.schedule=fixed"]
     assert main([*common, "--set", "iterations=1"]) == 0
     run_dir = tmp_path / "comedown"
     stored = json.loads((run_dir / "run.json").read_text())
@@ -457,6 +474,7 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert math.isfinite(history["losses"]["mirror"])
     assert stored["righting"] == 2.0 and stored["env_cfg"]["righting"] == 2.0
     assert stored["learning_rate"] == 2e-4 and stored["train_cfg"]["algorithm"]["learning_rate"] == 2e-4
+    assert stored["schedule"] == "fixed" and stored["train_cfg"]["algorithm"]["schedule"] == "fixed"
     assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
     assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]
     assert stored["fallen_tilt"] == [0.5, 1.0] and stored["env_cfg"]["fallen_tilt"] == [0.5, 1.0]
@@ -465,7 +483,7 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     resumed = resolve_settings(parse("--run-dir", str(run_dir), "--iterations", "2", "--resume"))
     assert resumed["episode_s"] == 6.0 and resumed["mode"] == "quad"
     assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
-    assert resumed["learning_rate"] == 2e-4 and resumed["mirror"] == 0.1
+    assert resumed["learning_rate"] == 2e-4 and resumed["mirror"] == 0.1 and resumed["schedule"] == "fixed"
     assert main([*common, "--set", "iterations=2"]) == 0
     assert "resumed from model_1.pt" in capsys.readouterr().out
     assert json.loads((run_dir / "run.json").read_text())["episode_s"] == 6.0

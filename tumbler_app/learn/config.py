@@ -21,6 +21,8 @@ def env_ablation(ablation: str) -> str:
 
 
 PRECISIONS = ("auto", "fp32", "bf16")
+# learning-rate schedules: rsl-rl's adaptive-KL one, or the stage's rate throughout
+SCHEDULES = ("adaptive", "fixed")
 # CPU flags of native bfloat16 matmuls; without them torch emulates bf16, about 100x slower than
 # fp32 (docs/decisions.md, "Precision follows the CPU")
 _BF16_CPU_FLAGS = ("amx_bf16", "avx512_bf16")
@@ -57,7 +59,7 @@ ENTROPY_COEF = {"quad": 0.01, "hind": 0.003, "front": 0.003}
 
 def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: int = 24,
                  precision: str = "fp32", entropy_coef: float = 0.01, learning_rate: float = 1e-3,
-                 mirror_coef: float = 0.0) -> dict:
+                 mirror_coef: float = 0.0, schedule: str = "adaptive") -> dict:
     use_estimator = ablation != "vanilla"
     actor_groups = ["policy", "history"] if use_estimator else ["policy"]
     return {
@@ -100,7 +102,7 @@ def train_config(ablation: str = "none", beta: float = 0.5, num_steps_per_env: i
             # the start of the adaptive schedule; a fine-tune (--init) starts lower (--learning-rate),
             # or its first updates undo what it resumed for (docs/decisions.md, "Fine-tune learning rate")
             "learning_rate": learning_rate,
-            "schedule": "adaptive",
+            "schedule": schedule,
             "desired_kl": 0.01,
             "gamma": 0.99,
             "lam": 0.95,

@@ -7,7 +7,7 @@ import json
 import os
 from pathlib import Path
 
-from tumbler_app.learn.config import ENTROPY_COEF, PRECISIONS
+from tumbler_app.learn.config import ENTROPY_COEF, PRECISIONS, SCHEDULES
 from tumbler_app.learn.progress import read_progress
 from tumbler_app.learn.recipes import Recipe, Stage, as_dict, get_recipe, override
 from tumbler_app.learn.runner import list_checkpoints, newest_checkpoint
@@ -41,6 +41,8 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
         raise UsageError(f"stage {stage.name}: precision must be one of {', '.join(PRECISIONS)}, "
                          f"got {stage.ppo.precision!r}")
     ppo, env_stage = stage.ppo, stage.env
+    if ppo.schedule not in SCHEDULES:
+        raise UsageError(f"stage {stage.name}: schedule must be one of {', '.join(SCHEDULES)}, got {ppo.schedule!r}")
     bounded = (("learning_rate", ppo.learning_rate, 1e-6, 1e-2), ("entropy_coef", ppo.entropy_coef, 0, 1),
                ("mirror", ppo.mirror, 0, 100), ("beta", ppo.beta, 0, 1), ("righting", env_stage.righting, 0, 10),
                ("shin_clearance", env_stage.shin_clearance, 0, 10), ("swing_height", env_stage.swing_height, 0, 100),
@@ -114,7 +116,7 @@ def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
         "mode": recipe.mode, "num_envs": stage.num_envs, "iterations": stage.iterations, "seed": stage.seed,
         "ablation": "none", "beta": stage.ppo.beta, "terrain": stage.env.terrain, "precision": stage.ppo.precision,
         "entropy_coef": stage.ppo.entropy_coef if stage.ppo.entropy_coef is not None else ENTROPY_COEF[recipe.mode],
-        "learning_rate": stage.ppo.learning_rate, "mirror": stage.ppo.mirror, **{k: v for k, v in env.items()
+        "learning_rate": stage.ppo.learning_rate, "schedule": stage.ppo.schedule, "mirror": stage.ppo.mirror, **{k: v for k, v in env.items()
                                                                                   if k != "terrain"},
         "recipe": {"name": recipe.name, "stage": stage.name, "stages": as_dict(recipe)["stages"]},
         "commit": git_commit(),

@@ -154,6 +154,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         # runs from before the option trained with the authors' 0.01
         settings["entropy_coef"] = stored.get("entropy_coef", 0.01)
         settings["learning_rate"] = stored.get("learning_rate", 1e-3)
+        settings["schedule"] = stored.get("schedule", "adaptive")
         settings["mirror"] = stored.get("mirror", 0.0)
         settings.update({key: stored.get(key) for key in START_SETTINGS})
         settings["checkpoint"] = newest_checkpoint(settings["run_dir"])
@@ -170,6 +171,7 @@ def resolve_settings(args: argparse.Namespace) -> dict:
         settings["precision"] = precision or "auto"
         settings["entropy_coef"] = ENTROPY_COEF[mode]
         settings["learning_rate"] = 1e-3
+        settings["schedule"] = "adaptive"
         settings["mirror"] = 0.0
         settings.update({key: None for key in START_SETTINGS})
     return settings
@@ -319,12 +321,12 @@ def _train(settings: dict) -> int:
     env = make_env(settings, seed)
     train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
                              entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
-                             mirror_coef=settings["mirror"])
+                             mirror_coef=settings["mirror"], schedule=settings.get("schedule", "adaptive"))
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
     run_meta.update(recipe=settings.get("recipe"), commit=settings.get("commit") or git_commit(),
                     iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
-                    mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
+                    schedule=settings.get("schedule", "adaptive"), mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size,
                     critic_init=str(settings["critic_init"]) if settings.get("critic_init") else None)

@@ -47,6 +47,7 @@ class PPOStage:
     action_std: float | None = None        # set at the stage's start (None: the init policy's)
     action_std_final: float | None = None  # a ceiling falling linearly from action_std to this
     precision: str = "auto"          # learn/config.py resolve_precision: bf16 only where native
+    schedule: str = "adaptive"       # "fixed": learning_rate throughout, for a fine-tune that must stay near its init
 
 
 @dataclass(frozen=True)

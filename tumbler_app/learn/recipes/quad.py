@@ -4,7 +4,7 @@ resume state of the flat-ground quad policy, with fallen starts so it learns to 
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, and calm from fall-368."""
+weights, and calm and mirror from fall-368."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -76,7 +76,12 @@ FALL_368 = Stage("fall-368", 400, init="checkpoints/base/quad-all-levels-368.pt"
 # stopped at 92 (docs/decisions.md, "The calm and grip stages").
 CALM = Stage("calm", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt", env=FALL_368.env,
              ppo=replace(FALL_368.ppo, action_std=0.7, action_std_final=0.4))
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM)
+# quad.pt's falls on 8 cm bumps are a calf touching first, three in four on one diagonal (FL and
+# RR), and no quad stage trained with the mirror loss the bipedal fine-tunes use: the mirror
+# stage is fall-368 with it, from its state at 63.  In progress.
+MIRROR = Stage("mirror", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt", env=FALL_368.env,
+               ppo=replace(FALL_368.ppo, action_std=None, mirror=0.1))
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR)
 
 
 def default_config() -> Recipe:
