@@ -58,6 +58,7 @@ def test_set_overrides_one_stage_or_all_and_validates():
     (["--stage", "flat"], "need --recipe"),
     (["--recipe", "hind", "--set", "env.randomization=huge"], "unknown randomization"),
     (["--recipe", "hind", "--set", "ppo.schedule=slow"], "schedule must be one of adaptive, fixed, got 'slow'"),
+    (["--recipe", "hind", "--set", "env.tracking_sigma=5.0"], "tracking_sigma must lie in [0.01, 2], got 5.0"),
 ])
 def test_bad_recipe_input_is_refused(capsys, tmp_path, argv, message):
     assert main(["train", *argv, "--run-dir", str(tmp_path / "r")]) == 2

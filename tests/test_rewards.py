@@ -21,6 +21,8 @@ def inputs(b=2, **kw):
 def test_tracking_is_one_at_zero_error_and_gaussian_otherwise():
     s = inputs(command=np.array([[0.5, 0, 0], [0.5, 0, 0]]), vel_heading=np.array([[0.5, 0, 0], [0.0, 0, 0]]))
     np.testing.assert_allclose(R.tracking_lin_vel(s), [1.0, np.exp(-0.25 / R.TRACKING_SIGMA["hind"])])
+    s.tracking_sigma = 0.25     # a stage's own width in place of the mode's
+    np.testing.assert_allclose(R.tracking_lin_vel(s), [1.0, np.exp(-1.0)])
 
 
 def test_lifted_foot_force_counts_only_lifted_feet():

@@ -53,6 +53,7 @@ class RewardInputs:
     gravity_body: np.ndarray   # (B, 3) unit gravity direction in the base frame
     prev_roll_potential: np.ndarray  # (B,) roll_potential one control step earlier
     fell: np.ndarray           # (B,) bool, the episode ends in a fall this step (not a timeout)
+    tracking_sigma: float | None = None  # the linear tracking width; None: the mode's (TRACKING_SIGMA)
 
 
 def _moving(s: RewardInputs) -> np.ndarray:
@@ -64,7 +65,8 @@ def _moving(s: RewardInputs) -> np.ndarray:
 # bipedal mode and the policy never rears up (docs/decisions.md, "Tracking gated on standing").
 def tracking_lin_vel(s):
     err = ((s.command[:, :2] - s.vel_heading[:, :2]) ** 2).sum(axis=1)
-    return np.exp(-err / TRACKING_SIGMA[s.mode]) * orientation(s)
+    sigma = s.tracking_sigma if s.tracking_sigma is not None else TRACKING_SIGMA[s.mode]
+    return np.exp(-err / sigma) * orientation(s)
 
 
 def tracking_ang_vel(s):

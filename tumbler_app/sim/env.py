@@ -84,6 +84,7 @@ class EnvConfig:
     fall_penalty: float = 0.0              # paid on the step an episode ends in a fall (rewards.termination); 0: off
     still_start: float = 0.0               # share of episodes told to stand still for STILL_START_S first, as
                                            # the suites and the app rear up before any command
+    tracking_sigma: float | None = None    # width of the linear tracking reward; None: the mode's (rewards.TRACKING_SIGMA)
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
@@ -113,6 +114,8 @@ class EnvConfig:
             raise ValueError("latency_substeps must lie within [0, 8] (two control steps)")
         if self.push_interval_range is not None and not 0.5 <= self.push_interval_range[0] <= self.push_interval_range[1]:
             raise ValueError(f"push_interval_range must satisfy 0.5 <= lo <= hi, got {self.push_interval_range}")
+        if self.tracking_sigma is not None and not 0.01 <= self.tracking_sigma <= 2.0:
+            raise ValueError(f"tracking_sigma must lie in [0.01, 2], got {self.tracking_sigma}")
         if not 0.0 <= self.still_start <= 1.0:
             raise ValueError(f"still_start must lie in [0, 1], got {self.still_start}")
         if not 0.0 <= self.start_bank_share <= 1.0:
@@ -440,7 +443,7 @@ class TumblerEnv:
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
             swing_peak=peak, lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
             theta=q["theta"], pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
-            prev_roll_potential=self.roll_potential, fell=fell)
+            prev_roll_potential=self.roll_potential, fell=fell, tracking_sigma=self.config.tracking_sigma)
 
     def _write_observations(self, q: dict) -> None:
         gravity_b = q["gravity_body"]

@@ -2,7 +2,7 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high and plateau, from the kept resume state of the flat-ground hind policy
+resettle, high, plateau and broad, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -176,9 +176,15 @@ HIGH = Stage("high", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # checkpoints/train/hind-robust-plateau, stopped at 92 (docs/decisions.md, "The plateau stage").
 PLATEAU = Stage("plateau", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
                 env=replace(HIGH.env, tile_weights=(4, 1, 8, 4, 3, 1)), ppo=SETTLE.ppo)
+# Each run from settle 148 sped up its walk on the bumps: at the hind tracking width of 0.1
+# (rewards.TRACKING_SIGMA) a slow walk told 0.8 m/s earns a small share of the tracking reward and
+# a faster one several times as much.  The broad stage is the settle stage at the authors' width of
+# 0.25, where speeding up pays less against a fall, from the settle state at 148.  In progress.
+BROAD = Stage("broad", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+              env=replace(SETTLE.env, tracking_sigma=0.25), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD)
 
 
 def default_config() -> Recipe:
