@@ -78,7 +78,9 @@ CALM = Stage("calm", 300, init="checkpoints/train/quad-robust-fall-368/model_63.
              ppo=replace(FALL_368.ppo, action_std=0.7, action_std_final=0.4))
 # quad.pt's falls on 8 cm bumps are a calf touching first, three in four on one diagonal (FL and
 # RR), and no quad stage trained with the mirror loss the bipedal fine-tunes use: the mirror
-# stage is fall-368 with it, from its state at 63.  In progress.
+# stage is fall-368 with it, from its state at 63.  Not shipped: the gait turned symmetric but
+# uneven8 stayed at or below 63's; its resume state, checkpoints/train/quad-robust-mirror, stopped
+# at 90 (docs/decisions.md, "The mirror stage").
 MIRROR = Stage("mirror", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt", env=FALL_368.env,
                ppo=replace(FALL_368.ppo, action_std=None, mirror=0.1))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR)
