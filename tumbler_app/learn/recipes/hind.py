@@ -2,7 +2,7 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau and broad, from the kept resume state of the flat-ground hind policy
+resettle, high, plateau, broad and nudge, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -179,12 +179,20 @@ PLATEAU = Stage("plateau", 1000, init="checkpoints/train/hind-robust-settle/mode
 # Each run from settle 148 sped up its walk on the bumps: at the hind tracking width of 0.1
 # (rewards.TRACKING_SIGMA) a slow walk told 0.8 m/s earns a small share of the tracking reward and
 # a faster one several times as much.  The broad stage is the settle stage at the authors' width of
-# 0.25, where speeding up pays less against a fall, from the settle state at 148.  In progress.
+# 0.25, where speeding up pays less against a fall, from the settle state at 148.  Not shipped: the
+# walk swung fast and slow as before, and forward tracking fell; its resume state,
+# checkpoints/train/hind-robust-broad, stopped at 94 (docs/decisions.md, "The broad and nudge stages").
 BROAD = Stage("broad", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
               env=replace(SETTLE.env, tracking_sigma=0.25), ppo=SETTLE.ppo)
+# A save of the settle, resettle or broad runs a few iterations from 148 already walked the bumps
+# differently: the adaptive schedule held the step near 3e-5.  The nudge stage is the settle stage
+# at a fixed rate of 1e-5, with another seed, from the settle state at 148, to be saved every
+# minute and picked among on a seed the bars do not use.  In progress.
+NUDGE = Stage("nudge", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt", env=SETTLE.env,
+              ppo=replace(SETTLE.ppo, learning_rate=1e-5, schedule="fixed"), seed=3)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE)
 
 
 def default_config() -> Recipe:
