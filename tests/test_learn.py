@@ -465,7 +465,8 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
               "--set", "num_envs=16", "--set", "comedown.init=fresh", "--set", "env.reset_shares=[0.5, 0.4, 0.1]",
               "--set", "env.biped_tilt=[0.3, 1.0]", "--set", "env.fallen_tilt=[0.5, 1.0]", "--set", "env.episode_s=6",
               "--set", "ppo.learning_rate=2e-4", "--set", "env.righting=2", "--set", "ppo.mirror=0.1",
-              "--set", "ppo.schedule=fixed", "--set", "env.tracking_sigma=0.3"]
+              "--set", "ppo.schedule=fixed", "--set", "env.tracking_sigma=0.3",
+              "--set", "env.terrain=mixed", "--set", "env.uneven_tracking=0.5"]
     assert main([*common, "--set", "iterations=1"]) == 0
     run_dir = tmp_path / "comedown"
     stored = json.loads((run_dir / "run.json").read_text())
@@ -476,6 +477,7 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert stored["learning_rate"] == 2e-4 and stored["train_cfg"]["algorithm"]["learning_rate"] == 2e-4
     assert stored["schedule"] == "fixed" and stored["train_cfg"]["algorithm"]["schedule"] == "fixed"
     assert stored["tracking_sigma"] == 0.3 and stored["env_cfg"]["tracking_sigma"] == 0.3
+    assert stored["uneven_tracking"] == 0.5 and stored["env_cfg"]["uneven_tracking"] == 0.5
     assert stored["reset_shares"] == [0.5, 0.4, 0.1] and stored["biped_tilt"] == [0.3, 1.0]
     assert stored["env_cfg"]["reset_shares"] == [0.5, 0.4, 0.1] and stored["env_cfg"]["biped_tilt"] == [0.3, 1.0]
     assert stored["fallen_tilt"] == [0.5, 1.0] and stored["env_cfg"]["fallen_tilt"] == [0.5, 1.0]
@@ -485,7 +487,7 @@ def test_start_settings_reach_the_env_and_stay_on_resume(tmp_path, capsys):
     assert resumed["episode_s"] == 6.0 and resumed["mode"] == "quad"
     assert resumed["reset_shares"] == [0.5, 0.4, 0.1] and resumed["biped_tilt"] == [0.3, 1.0]
     assert resumed["learning_rate"] == 2e-4 and resumed["mirror"] == 0.1 and resumed["schedule"] == "fixed"
-    assert resumed["tracking_sigma"] == 0.3
+    assert resumed["tracking_sigma"] == 0.3 and resumed["uneven_tracking"] == 0.5
     assert main([*common, "--set", "iterations=2"]) == 0
     assert "resumed from model_1.pt" in capsys.readouterr().out
     assert json.loads((run_dir / "run.json").read_text())["episode_s"] == 6.0

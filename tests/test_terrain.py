@@ -69,6 +69,25 @@ def test_mixed_uneven_tiles_take_the_stage_amplitude_range():
             EnvConfig(mode="hind", terrain=terrain, uneven_cm=bad).validate()
 
 
+def test_uneven_tracking_lowers_the_reward_on_uneven_tiles_only():
+    """Two envs alike but for the tracking weight on uneven tiles: the same physics, so the same
+    reward on every other tile, and less on the uneven ones whenever tracking earns anything."""
+    cfg = dict(mode="quad", num_envs=14, terrain="mixed", threads=1, seed=0, curriculum_init_level=0)
+    full, none = TumblerEnv(EnvConfig(**cfg)), TumblerEnv(EnvConfig(**cfg, uneven_tracking=0.0))
+    uneven = full.curriculum.kind == MIXED.types.index("uneven")
+    gap = np.zeros(14)
+    for _ in range(5):
+        _, r_full, _, _ = full.step(torch.zeros(14, 12))
+        _, r_none, _, _ = none.step(torch.zeros(14, 12))
+        np.testing.assert_allclose(r_none.numpy()[~uneven], r_full.numpy()[~uneven])
+        gap += (r_full - r_none).numpy()
+    assert (gap[uneven] > 0).all() and uneven.sum() == 4
+    for terrain, bad, match in (("plane", 0.5, "weights the mixed ground's uneven tiles"),
+                                ("mixed", 1.5, r"uneven_tracking must lie in \[0, 1\]")):
+        with pytest.raises(ValueError, match=match):
+            EnvConfig(mode="quad", terrain=terrain, uneven_tracking=bad).validate()
+
+
 def test_curriculum_moves_levels_and_keeps_its_state():
     rng = np.random.default_rng(0)
     cur = TerrainCurriculum(14, rng, max_init_level=0)

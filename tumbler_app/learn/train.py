@@ -34,7 +34,7 @@ RUN_FILE = "run.json"
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
                   "shin_clearance", "swing_height", "fall_penalty", "episode_s", "randomization",
                   "push_interval_range", "curriculum_init_level", "curriculum_keep_after", "tile_weights",
-                  "command_range", "uneven_cm", "still_start", "tracking_sigma")
+                  "command_range", "uneven_cm", "still_start", "tracking_sigma", "uneven_tracking")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy (docs/decisions.md, "Handover bank size")
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -205,6 +205,7 @@ def make_env(settings: dict, seed: int):
                        fall_penalty=settings.get("fall_penalty") or 0.0,
                        still_start=settings.get("still_start") or 0.0,
                        tracking_sigma=settings.get("tracking_sigma"),
+                       uneven_tracking=settings.get("uneven_tracking"),
                        episode_s=settings.get("episode_s") or 20.0,
                        randomization=settings.get("randomization") or "narrow",
                        push_interval_range=tuple(settings["push_interval_range"])

@@ -85,6 +85,7 @@ class EnvConfig:
     still_start: float = 0.0               # share of episodes told to stand still for STILL_START_S first, as
                                            # the suites and the app rear up before any command
     tracking_sigma: float | None = None    # width of the linear tracking reward; None: the mode's (rewards.TRACKING_SIGMA)
+    uneven_tracking: float | None = None   # mixed terrain: the linear tracking weight's factor on uneven tiles; None: 1
     latency_substeps: tuple | None = None  # physics steps, inclusive; None: the randomisation's
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
@@ -134,6 +135,11 @@ class EnvConfig:
                     or sum(w) == 0):
                 raise ValueError(f"tile_weights must be {len(MIXED.types)} non-negative integers, not all 0, "
                                  f"one per tile type ({', '.join(MIXED.types)}); got {w}")
+        if self.uneven_tracking is not None:
+            if self.terrain != "mixed":
+                raise ValueError(f"uneven_tracking weights the mixed ground's uneven tiles; terrain is {self.terrain!r}")
+            if not 0.0 <= self.uneven_tracking <= 1.0:
+                raise ValueError(f"uneven_tracking must lie in [0, 1], got {self.uneven_tracking}")
         if self.uneven_cm is not None:
             if parse_terrain(self.terrain).kind != "mixed":
                 raise ValueError(f"uneven_cm sets the mixed ground's uneven tiles; terrain is {self.terrain!r}")
@@ -194,6 +200,9 @@ class TumblerEnv:
         if cfg.floor_friction is not None and ranges is None:
             self.dr.fix_floor_friction(cfg.floor_friction)
         self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height, cfg.fall_penalty)
+        if cfg.uneven_tracking is not None:    # an env keeps its tile type for the run, so its weight is fixed
+            on_uneven = self.curriculum.kind == self.curriculum.layout.types.index("uneven")
+            self.scales["tracking_lin_vel"] = self.scales["tracking_lin_vel"] * np.where(on_uneven, cfg.uneven_tracking, 1.0)
         self.q_default = np.array(names.DEFAULT_POSE)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT))
         self._episode_length = np.zeros(n, dtype=np.int64)

@@ -31,6 +31,7 @@ class EnvStage:
     fall_penalty: float | None = None
     still_start: float | None = None
     tracking_sigma: float | None = None
+    uneven_tracking: float | None = None
     episode_s: float | None = None
     curriculum_init_level: int | None = None
     curriculum_keep_after: float | None = None

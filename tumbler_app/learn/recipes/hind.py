@@ -2,7 +2,7 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau, broad and nudge, from the kept resume state of the flat-ground hind policy
+resettle, high, plateau, broad, nudge and bumpy, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -187,12 +187,21 @@ BROAD = Stage("broad", 1000, init="checkpoints/train/hind-robust-settle/model_14
 # A save of the settle, resettle or broad runs a few iterations from 148 already walked the bumps
 # differently: the adaptive schedule held the step near 3e-5.  The nudge stage is the settle stage
 # at a fixed rate of 1e-5, with another seed, from the settle state at 148, to be saved every
-# minute and picked among on a seed the bars do not use.  In progress.
+# minute and picked among on a seed the bars do not use.  Not shipped: the first save was already
+# worse on the bumps and better on flat ground; its resume state, checkpoints/train/hind-robust-nudge,
+# stopped at 38 (docs/decisions.md, "The broad and nudge stages").
 NUDGE = Stage("nudge", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt", env=SETTLE.env,
               ppo=replace(SETTLE.ppo, learning_rate=1e-5, schedule="fixed"), seed=3)
+# Every save near settle 148 traded the bumps for flat-ground tracking, the gradient of one
+# objective for both grounds.  The bumpy stage is the settle stage with the linear tracking weight
+# a quarter on the uneven tiles (an env keeps its tile type, and the critic sees it), so that on
+# bumps standing pays more than speed and on flat ground tracking still does, from the settle state
+# at 148.  In progress.
+BUMPY = Stage("bumpy", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+              env=replace(SETTLE.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY)
 
 
 def default_config() -> Recipe:
