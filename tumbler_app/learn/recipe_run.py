@@ -116,8 +116,8 @@ def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
         "mode": recipe.mode, "num_envs": stage.num_envs, "iterations": stage.iterations, "seed": stage.seed,
         "ablation": "none", "beta": stage.ppo.beta, "terrain": stage.env.terrain, "precision": stage.ppo.precision,
         "entropy_coef": stage.ppo.entropy_coef if stage.ppo.entropy_coef is not None else ENTROPY_COEF[recipe.mode],
-        "learning_rate": stage.ppo.learning_rate, "schedule": stage.ppo.schedule, "mirror": stage.ppo.mirror, **{k: v for k, v in env.items()
-                                                                                  if k != "terrain"},
+        "learning_rate": stage.ppo.learning_rate, "schedule": stage.ppo.schedule, "mirror": stage.ppo.mirror,
+        **{k: v for k, v in env.items() if k != "terrain"},
         "recipe": {"name": recipe.name, "stage": stage.name, "stages": as_dict(recipe)["stages"]},
         "commit": git_commit(),
     }

@@ -328,7 +328,8 @@ def _train(settings: dict) -> int:
     run_meta.update(recipe=settings.get("recipe"), commit=settings.get("commit") or git_commit(),
                     iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
-                    schedule=settings.get("schedule", "adaptive"), mirror=settings["mirror"], **{k: settings.get(k) for k in START_SETTINGS},
+                    schedule=settings.get("schedule", "adaptive"), mirror=settings["mirror"],
+                    **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size,
                     critic_init=str(settings["critic_init"]) if settings.get("critic_init") else None)

@@ -136,7 +136,7 @@ class EnvConfig:
                 raise ValueError(f"tile_weights must be {len(MIXED.types)} non-negative integers, not all 0, "
                                  f"one per tile type ({', '.join(MIXED.types)}); got {w}")
         if self.uneven_tracking is not None:
-            if self.terrain != "mixed":
+            if parse_terrain(self.terrain).kind != "mixed":
                 raise ValueError(f"uneven_tracking weights the mixed ground's uneven tiles; terrain is {self.terrain!r}")
             if not 0.0 <= self.uneven_tracking <= 1.0:
                 raise ValueError(f"uneven_tracking must lie in [0, 1], got {self.uneven_tracking}")

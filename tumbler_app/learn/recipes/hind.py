@@ -2,8 +2,8 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau, broad, nudge and bumpy, from the kept resume state of the flat-ground hind policy
-(checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
+resettle, high, plateau, broad, nudge and bumpy, from the kept resume state of the flat-ground hind
+policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
