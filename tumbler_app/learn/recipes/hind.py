@@ -196,7 +196,9 @@ NUDGE = Stage("nudge", 1000, init="checkpoints/train/hind-robust-settle/model_14
 # objective for both grounds.  The bumpy stage is the settle stage with the linear tracking weight
 # a quarter on the uneven tiles (an env keeps its tile type, and the critic sees it), so that on
 # bumps standing pays more than speed and on flat ground tracking still does, from the settle state
-# at 148.  In progress.
+# at 148.  Not shipped: slower on the bumps, but the slow walk carried over to flat ground and its
+# forward tracking failed the survival bar; its resume state, checkpoints/train/hind-robust-bumpy,
+# stopped at 259 (docs/decisions.md, "The bumpy stage").
 BUMPY = Stage("bumpy", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
               env=replace(SETTLE.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
