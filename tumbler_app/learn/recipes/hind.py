@@ -2,9 +2,10 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau, broad, nudge and bumpy, from the kept resume state of the flat-ground hind
-policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
-kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
+resettle, high, plateau, broad, nudge, bumpy and flatter, from the kept resume state of the
+flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
+the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
+from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -201,9 +202,14 @@ NUDGE = Stage("nudge", 1000, init="checkpoints/train/hind-robust-settle/model_14
 # stopped at 259 (docs/decisions.md, "The bumpy stage").
 BUMPY = Stage("bumpy", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
               env=replace(SETTLE.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
+# The bumpy stage's slow walk carried over to flat ground, where one env in eighteen trains: the
+# flatter stage is the bumpy stage with four times the flat tiles (the plateau stage's weights),
+# from the settle state at 148.  In progress.
+FLATTER = Stage("flatter", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+                env=replace(BUMPY.env, tile_weights=PLATEAU.env.tile_weights), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER)
 
 
 def default_config() -> Recipe:
