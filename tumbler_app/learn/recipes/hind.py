@@ -204,7 +204,9 @@ BUMPY = Stage("bumpy", 1000, init="checkpoints/train/hind-robust-settle/model_14
               env=replace(SETTLE.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
 # The bumpy stage's slow walk carried over to flat ground, where one env in eighteen trains: the
 # flatter stage is the bumpy stage with four times the flat tiles (the plateau stage's weights),
-# from the settle state at 148.  In progress.
+# from the settle state at 148.  Not shipped: fast on the bumps again, and flat survival no better;
+# its resume state, checkpoints/train/hind-robust-flatter, stopped at 105 (docs/decisions.md, "The
+# flatter stage").
 FLATTER = Stage("flatter", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
                 env=replace(BUMPY.env, tile_weights=PLATEAU.env.tile_weights), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
