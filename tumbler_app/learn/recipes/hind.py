@@ -2,7 +2,7 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau, broad, nudge, bumpy and flatter, from the kept resume state of the
+resettle, high, plateau, broad, nudge, bumpy, flatter and half, from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -209,9 +209,14 @@ BUMPY = Stage("bumpy", 1000, init="checkpoints/train/hind-robust-settle/model_14
 # flatter stage").
 FLATTER = Stage("flatter", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
                 env=replace(BUMPY.env, tile_weights=PLATEAU.env.tile_weights), ppo=SETTLE.ppo)
+# The bumpy stage held a slow walk on the bumps at a quarter of the tracking weight there, and its
+# flat-ground tracking fell: the half stage is the bumpy stage at half, from the settle state at
+# 148.  In progress.
+HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
+             env=replace(SETTLE.env, uneven_tracking=0.5), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF)
 
 
 def default_config() -> Recipe:
