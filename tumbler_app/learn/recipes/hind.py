@@ -211,7 +211,8 @@ FLATTER = Stage("flatter", 1000, init="checkpoints/train/hind-robust-settle/mode
                 env=replace(BUMPY.env, tile_weights=PLATEAU.env.tile_weights), ppo=SETTLE.ppo)
 # The bumpy stage held a slow walk on the bumps at a quarter of the tracking weight there, and its
 # flat-ground tracking fell: the half stage is the bumpy stage at half, from the settle state at
-# 148.  In progress.
+# 148.  Not shipped: fast on the bumps within 21 iterations; its resume state,
+# checkpoints/train/hind-robust-half, stopped at 61 (docs/decisions.md, "The half stage").
 HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, uneven_tracking=0.5), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
