@@ -323,12 +323,12 @@ def _train(settings: dict) -> int:
     env = make_env(settings, seed)
     train_cfg = train_config(ablation=settings["ablation"], beta=settings["beta"], precision=settings["precision"],
                              entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
-                             mirror_coef=settings["mirror"], schedule=settings.get("schedule", "adaptive"))
+                             mirror_coef=settings["mirror"], schedule=settings["schedule"])
     run_meta = {k: settings[k] for k in FIXED_ON_RESUME}
     run_meta.update(recipe=settings.get("recipe"), commit=settings.get("commit") or git_commit(),
                     iterations=settings["iterations"], precision=settings["precision"], device=settings["device"],
                     entropy_coef=settings["entropy_coef"], learning_rate=settings["learning_rate"],
-                    schedule=settings.get("schedule", "adaptive"), mirror=settings["mirror"],
+                    schedule=settings["schedule"], mirror=settings["mirror"],
                     **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size,
