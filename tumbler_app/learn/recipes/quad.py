@@ -4,7 +4,7 @@ resume state of the flat-ground quad policy, with fallen starts so it learns to 
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, and calm and mirror from fall-368."""
+weights, and calm, mirror and bumpy from fall-368."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -83,7 +83,14 @@ CALM = Stage("calm", 300, init="checkpoints/train/quad-robust-fall-368/model_63.
 # at 90 (docs/decisions.md, "The mirror stage").
 MIRROR = Stage("mirror", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt", env=FALL_368.env,
                ppo=replace(FALL_368.ppo, action_std=None, mirror=0.1))
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR)
+# Every quad save that held more of the 8 cm bumps walked slower on flat ground too, past the
+# survival bar's forward RMSE (docs/decisions.md, "The mirror stage"); the hind bumpy stage showed
+# that a lower tracking weight on the uneven tiles slows the walk there (learn/recipes/hind.py).
+# The bumpy stage is fall-368 with half the linear tracking weight on the uneven tiles, from its
+# state at 63.  In progress.
+BUMPY = Stage("bumpy", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt",
+              env=replace(FALL_368.env, uneven_tracking=0.5), ppo=replace(FALL_368.ppo, action_std=None))
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY)
 
 
 def default_config() -> Recipe:
