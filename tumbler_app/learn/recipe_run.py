@@ -35,8 +35,9 @@ def resolve_recipe(args) -> tuple[Recipe, list[Stage]]:
 
 def _validate(recipe: Recipe, stage: Stage) -> None:
     from tumbler_app.sim.env import EnvConfig
-    if stage.iterations <= 0 or stage.num_envs <= 0:
-        raise UsageError(f"stage {stage.name}: iterations and num_envs must be positive")
+    if stage.iterations < (0 if stage.average else 1) or stage.num_envs <= 0:
+        raise UsageError(f"stage {stage.name}: iterations and num_envs must be positive "
+                         f"(iterations may be 0 in a stage that averages checkpoints)")
     if stage.ppo.precision not in PRECISIONS:
         raise UsageError(f"stage {stage.name}: precision must be one of {', '.join(PRECISIONS)}, "
                          f"got {stage.ppo.precision!r}")
@@ -76,6 +77,12 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
         raise UsageError(f"stage {stage.name}: critic_init needs init to be a file, not {stage.init!r}")
     if stage.critic_init is not None and not _path(stage.critic_init).is_file():
         raise UsageError(f"stage {stage.name}: critic_init {stage.critic_init}: no such file")
+    if stage.average and stage.init in ("fresh", "previous"):
+        # the soup's members and its init must share one start; a file names it
+        raise UsageError(f"stage {stage.name}: average needs init to be a training checkpoint, not {stage.init!r}")
+    for member in stage.average:
+        if not _path(member).is_file():
+            raise UsageError(f"stage {stage.name}: average {member}: no such file")
     if stage.init == "previous" and recipe.stages.index(stage) == 0:
         raise UsageError(f"stage {stage.name}: the first stage cannot start from a previous one")
 
@@ -110,6 +117,7 @@ def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
         "keep": args.keep, "resume": resume, "device": _device(getattr(args, "device", "cpu")),
         "init": init, "checkpoint": newest_checkpoint(stage_dir) if resume else None,
         "critic_init": _path(stage.critic_init) if stage.critic_init and not resume else None,
+        "average": [_path(p) for p in stage.average] if not resume else [],
         "action_std": stage.ppo.action_std if not resume else None,
         "std_schedule": ((stage.ppo.action_std, stage.ppo.action_std_final, stage.iterations)
                          if stage.ppo.action_std_final is not None else None),

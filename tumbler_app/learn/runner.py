@@ -85,10 +85,11 @@ class TumblerRunner(OnPolicyRunner):
         if time.monotonic() - self._last_save_time >= self.save_seconds:
             self.save_checkpoint()
 
-    def save_checkpoint(self) -> Path | None:
-        """model_<iterations done>.pt now (unless already written for this iteration); prune old ones."""
+    def save_checkpoint(self, untrained: bool = False) -> Path | None:
+        """model_<iterations done>.pt now (unless already written for this iteration); prune old ones.
+        Before any iteration only when `untrained` (an averaged start is a result of its own)."""
         done = self.logger.iterations_done
-        if done == self._saved_iterations or done == 0 or self.gpu_global_rank != 0:   # rank 0 writes
+        if done == self._saved_iterations or (done == 0 and not untrained) or self.gpu_global_rank != 0:   # rank 0 writes
             return None
         data = self.alg.save()
         data["iter"] = done
@@ -162,6 +163,26 @@ class TumblerRunner(OnPolicyRunner):
                 return "actor (critic shapes differ; fresh critic)"
             return "actor and critic (new privileged inputs start at zero weight)"
         return "actor and critic"
+
+    def average_with(self, paths) -> str:
+        """A weight soup (Wortsman et al. 2022, "Model soups"): actor and critic become the mean of
+        their weights and those of each training checkpoint in paths.  Fine-tunes of one start lie
+        in one basin, where the mean of their weights is a policy between theirs."""
+        models = {"actor_state_dict": self.alg.get_policy(), "critic_state_dict": self.alg.critic}
+        sums = {key: {k: v.detach().clone() for k, v in m.state_dict().items()} for key, m in models.items()}
+        for path in paths:
+            data = read_checkpoint_file(path)
+            for key, total in sums.items():
+                state = data.get(key)
+                if state is None:
+                    raise CheckpointError(f"{path}: not a training checkpoint (averaging needs its {key.split('_')[0]})")
+                if set(state) != set(total) or any(state[k].shape != v.shape for k, v in total.items()):
+                    raise CheckpointError(f"{path}: its {key.split('_')[0]} does not fit this run's, so it cannot be averaged")
+                for k in total:
+                    total[k] += state[k]
+        for key, m in models.items():
+            m.load_state_dict({k: v / (len(paths) + 1) for k, v in sums[key].items()}, strict=True)
+        return f"actor and critic averaged with {len(paths)} checkpoint{'s' if len(paths) != 1 else ''}"
 
     def _load_widened_critic(self, state: dict) -> bool:
         """A critic trained on fewer privileged inputs (appended last): copy its weights and give

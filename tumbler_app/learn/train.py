@@ -332,10 +332,11 @@ def _train(settings: dict) -> int:
                     **{k: settings.get(k) for k in START_SETTINGS},
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size,
-                    critic_init=str(settings["critic_init"]) if settings.get("critic_init") else None)
+                    critic_init=str(settings["critic_init"]) if settings.get("critic_init") else None,
+                    average=[str(p) for p in settings.get("average") or []])
     if settings["resume"]:
         stored = _read_run_file(run_dir)
-        run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"))
+        run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"), average=stored.get("average", []))
     if world.is_main:
         (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
 
@@ -350,6 +351,8 @@ def _train(settings: dict) -> int:
         loaded = f", {runner.init_from(settings['init'], critic)} from {settings['init']}"
         if critic is not None:
             loaded += f", the critic from {critic}"
+        if settings.get("average"):
+            loaded += f", {runner.average_with(settings['average'])}"
     if settings["action_std"] is not None:
         loaded += f", action std set to {runner.set_action_std(settings['action_std'])}"
     runner.alg.iteration = runner.current_learning_iteration
@@ -380,13 +383,15 @@ def _train(settings: dict) -> int:
                 runner.logger.writer.close()
             raise distributed.DistributedError(f"{exc}" + (f" (saved {saved}; continue with --resume)"
                                                            if saved else "")) from None
+    elif run_meta["average"] and not settings["resume"]:
+        print("no iterations to run: the averaged weights are the stage's result", flush=True)
     else:
         print("the run already reached its iteration target", flush=True)
     if not world.is_main:   # rank 0 writes the checkpoint, policy, card and curves
         if not interrupted:
             distributed.barrier()
         return 130 if interrupted else 0
-    checkpoint = runner.save_checkpoint() or newest_checkpoint(run_dir)
+    checkpoint = runner.save_checkpoint(untrained=bool(run_meta["average"])) or newest_checkpoint(run_dir)
     if runner.logger.writer is not None:
         runner.logger.writer.close()
 

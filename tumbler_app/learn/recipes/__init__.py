@@ -4,7 +4,9 @@ style of MuJoCo Playground's `default_config()` per task.  One module per mode h
 
 A stage's `init` is "fresh" (random weights), "previous" (the stage before it in the recipe) or a
 path relative to the repository (a kept training checkpoint, never a shipped file that a recipe
-overwrites); `critic_init` names a training checkpoint for the critic when `init` is a policy file."""
+overwrites); `critic_init` names a training checkpoint for the critic when `init` is a policy file;
+`average` names training checkpoints whose weights are averaged with init's before the stage trains
+(a weight soup; with 0 iterations the average is the stage's result)."""
 from __future__ import annotations
 
 import ast
@@ -58,6 +60,7 @@ class Stage:
     iterations: int
     init: str = "previous"
     critic_init: str | None = None     # a training checkpoint whose critic replaces init's (a policy file has none)
+    average: tuple = ()                # training checkpoints fine-tuned from one start, averaged with init in equal shares
     env: EnvStage = field(default_factory=EnvStage)
     ppo: PPOStage = field(default_factory=PPOStage)
     num_envs: int = 1024

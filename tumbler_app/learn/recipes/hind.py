@@ -2,7 +2,8 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau, broad, nudge, bumpy, flatter and half, from the kept resume state of the
+resettle, high, plateau, broad, nudge, bumpy, flatter, half and soup (the settle and bumpy
+states averaged), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -215,9 +216,15 @@ FLATTER = Stage("flatter", 1000, init="checkpoints/train/hind-robust-settle/mode
 # checkpoints/train/hind-robust-half, stopped at 61 (docs/decisions.md, "The half stage").
 HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, uneven_tracking=0.5), ppo=SETTLE.ppo)
+# Every stage from settle 148 traded one ground for the other as it trained; the bumpy stage at
+# 140 was slower on the bumps and faster on flat ground than 148.  The soup stage is their weights
+# averaged (runner.average_with), both fine-tuned from the fall state at 176, with no training.
+# In progress.
+SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt",
+             average=("checkpoints/train/hind-robust-bumpy/model_140.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP)
 
 
 def default_config() -> Recipe:
