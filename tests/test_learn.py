@@ -37,8 +37,9 @@ class StandInEnv:
 
     num_actions = 12
 
-    def __init__(self, num_envs: int = 32, seed: int = 0):
+    def __init__(self, num_envs: int = 32, seed: int = 0, critic_dim: int = CRITIC_DIM):
         self.num_envs = num_envs
+        self.critic_dim = critic_dim
         self.max_episode_length = 50
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
         self.device = "cpu"
@@ -51,7 +52,7 @@ class StandInEnv:
         return TensorDict({
             "policy": history[:, -45:].clone(),
             "history": history,
-            "critic": torch.randn(n, CRITIC_DIM, generator=g),
+            "critic": torch.randn(n, self.critic_dim, generator=g),
             "estimator_target": history[:, :6] * 0.5,
         }, batch_size=[n])
 
@@ -346,6 +347,46 @@ def test_init_from_another_run(tmp_path):
     vanilla = TumblerRunner(StandInEnv(8), train_config(ablation="vanilla"), tmp_path / "v", meta, 1)
     with pytest.raises(ckpt.CheckpointError, match="does not fit"):
         vanilla.init_from(policy_file)
+
+
+def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):
+    """A 0-iteration stage with `average` writes the mean of init's and its members' weights as its
+    result, and run again it keeps that result rather than averaging it anew."""
+    sim_env = pytest.importorskip("tumbler_app.sim.env")
+    from tumbler_app.cli import main
+    meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 8, "terrain": "plane", "seed": 0,
+            "iterations": 1}
+    members = []
+    for seed in (1, 2, 3):
+        torch.manual_seed(seed)
+        runner = TumblerRunner(StandInEnv(8, critic_dim=sim_env.CRITIC_DIM), train_config(), tmp_path / f"m{seed}",
+                               meta, 1)
+        runner.logger.iterations_done = 1
+        members.append((runner.save_checkpoint(), runner))
+    common = ["train", "--recipe", "hind-robust", "--stage", "soup", "--run-dir", str(tmp_path / "run"),
+              "--threads", "1", "--set", "num_envs=16", "--set", f"soup.init={members[0][0]}",
+              "--set", f"soup.average=['{members[1][0]}', '{members[2][0]}']"]
+    for _ in range(2):
+        assert main(common) == 0
+        soup = ckpt.read_checkpoint_file(tmp_path / "run" / "soup" / "policy.pt")["actor_state"]
+        for key, value in soup.items():
+            mean = sum(r.alg.get_policy().state_dict()[key] for _, r in members) / 3
+            assert torch.allclose(value, mean, atol=1e-6), key
+        critic = ckpt.load_training_checkpoint(tmp_path / "run" / "soup" / "model_0.pt")["critic_state_dict"]
+        for key, value in critic.items():
+            assert torch.allclose(value, sum(r.alg.critic.state_dict()[key] for _, r in members) / 3, atol=1e-6)
+    out = capsys.readouterr().out
+    assert "averaged with 2 checkpoints" in out and "resumed from model_0.pt" in out
+    stored = json.loads((tmp_path / "run" / "soup" / "run.json").read_text())
+    assert stored["average"] == [str(members[1][0]), str(members[2][0])]
+    vanilla = TumblerRunner(StandInEnv(8, critic_dim=sim_env.CRITIC_DIM), train_config(ablation="vanilla"),
+                            tmp_path / "v", meta, 1)
+    vanilla.logger.iterations_done = 1
+    bad = ["train", "--recipe", "hind-robust", "--stage", "soup", "--run-dir", str(tmp_path / "bad"), "--threads", "1",
+           "--set", "num_envs=16", "--set", f"soup.init={members[0][0]}",
+           "--set", f"soup.average=['{vanilla.save_checkpoint()}']"]
+    assert main(bad) == 1
+    assert "does not fit this run's, so it cannot be averaged" in capsys.readouterr().err
 
 
 def training_lr(path):
