@@ -162,8 +162,11 @@ def results_markdown(cards: dict, results: Path) -> str:
     out += ["", "## Model cards", ""]
     for mode, card in cards.items():
         recipe = card.get("recipe")
+        total = (card.get("total_with_init_runs") or {}).get("total")
+        before = (f" ({total['iterations']} iterations, {_f(total['samples'] / 1e6, 1)} M samples, "
+                  f"{_f(total['wall_s'] / 3600, 1)} h with the runs it starts from)") if total else ""
         out.append(f"- **{mode}** ([card](../checkpoints/{mode}.json)): {card.get('iterations', '–')} iterations, "
-                   f"{_f((card.get('samples') or 0) / 1e6, 1)} M samples, {_f((card.get('wall_s') or 0) / 60, 0)} min; "
+                   f"{_f((card.get('samples') or 0) / 1e6, 1)} M samples, {_f((card.get('wall_s') or 0) / 60, 0)} min{before}; "
                    f"recipe: {recipe['name'] + ' / ' + recipe['stage'] if isinstance(recipe, dict) else 'none (made before the recipes; see its card)'}.")
     files = sorted(p.name for p in results.glob("*.json")) if results.is_dir() else []
     out += ["", "## Result files", "", "`static/results/`: " + ", ".join(f"`{f}`" for f in files), ""]

@@ -89,7 +89,9 @@ class TumblerRunner(OnPolicyRunner):
         """model_<iterations done>.pt now (unless already written for this iteration); prune old ones.
         Before any iteration only when `untrained` (an averaged start is a result of its own)."""
         done = self.logger.iterations_done
-        if done == self._saved_iterations or (done == 0 and not untrained) or self.gpu_global_rank != 0:   # rank 0 writes
+        if done == self._saved_iterations or (done == 0 and not untrained):
+            return None
+        if self.gpu_global_rank != 0:   # rank 0 writes
             return None
         data = self.alg.save()
         data["iter"] = done
@@ -174,10 +176,11 @@ class TumblerRunner(OnPolicyRunner):
             data = read_checkpoint_file(path)
             for key, total in sums.items():
                 state = data.get(key)
+                part = key.split("_")[0]
                 if state is None:
-                    raise CheckpointError(f"{path}: not a training checkpoint (averaging needs its {key.split('_')[0]})")
+                    raise CheckpointError(f"{path}: not a training checkpoint (averaging needs its {part})")
                 if set(state) != set(total) or any(state[k].shape != v.shape for k, v in total.items()):
-                    raise CheckpointError(f"{path}: its {key.split('_')[0]} does not fit this run's, so it cannot be averaged")
+                    raise CheckpointError(f"{path}: its {part} does not fit this run's, so it cannot be averaged")
                 for k in total:
                     total[k] += state[k]
         for key, m in models.items():

@@ -336,7 +336,8 @@ def _train(settings: dict) -> int:
                     average=[str(p) for p in settings.get("average") or []])
     if settings["resume"]:
         stored = _read_run_file(run_dir)
-        run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"), average=stored.get("average", []))
+        run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"),
+                        average=stored.get("average", []))
     if world.is_main:
         (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
 

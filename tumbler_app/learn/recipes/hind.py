@@ -1,9 +1,9 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle (shipped), still, grip,
-resettle, high, plateau, broad, nudge, bumpy, flatter, half and soup (the settle and bumpy
-states averaged), from the kept resume state of the
+clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
+high, plateau, broad, nudge, bumpy, flatter, half and soup (the settle and bumpy states averaged;
+shipped), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -137,9 +137,9 @@ GAINS = Stage("gains", 1000, init="checkpoints/train/hind-robust-fall/model_176.
 # 3 s stand that the suites and the app begin with; training draws a walking command from the
 # first step, so standing still on the bumps is rare (docs/decisions.md, "The heavy stage").  The
 # settle stage is the fall stage with half its episodes told to stand for those 3 s first, from
-# the fall state at 176.  hind-robust.pt is this stage at 148; its resume state,
-# checkpoints/train/hind-robust-settle, stopped at 158, with model_148 kept (docs/decisions.md,
-# "The settle stage").
+# the fall state at 176.  hind-robust.pt was this stage at 148 until the soup stage; its resume
+# state, checkpoints/train/hind-robust-settle, stopped at 158, with model_148 kept
+# (docs/decisions.md, "The settle stage").
 SETTLE = Stage("settle", 1000, init="checkpoints/train/hind-robust-fall/model_176.pt",
                env=replace(FALL.env, still_start=0.5), ppo=FALL.ppo)
 # Run on, the settle stage's walk sped up again and it lost the bumps (docs/decisions.md, "The
@@ -219,7 +219,7 @@ HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # Every stage from settle 148 traded one ground for the other as it trained; the bumpy stage at
 # 140 was slower on the bumps and faster on flat ground than 148.  The soup stage is their weights
 # averaged (runner.average_with), both fine-tuned from the fall state at 176, with no training.
-# In progress.
+# hind-robust.pt is this stage (docs/decisions.md, "The soup stage").
 SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt",
              average=("checkpoints/train/hind-robust-bumpy/model_140.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
