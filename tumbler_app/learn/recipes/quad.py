@@ -4,7 +4,7 @@ resume state of the flat-ground quad policy, with fallen starts so it learns to 
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, and calm, mirror and bumpy from fall-368."""
+weights, and calm, mirror, bumpy and quarter from fall-368."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -87,10 +87,17 @@ MIRROR = Stage("mirror", 300, init="checkpoints/train/quad-robust-fall-368/model
 # survival bar's forward RMSE (docs/decisions.md, "The mirror stage"); the hind bumpy stage showed
 # that a lower tracking weight on the uneven tiles slows the walk there (learn/recipes/hind.py).
 # The bumpy stage is fall-368 with half the linear tracking weight on the uneven tiles, from its
-# state at 63.  In progress.
+# state at 63.  Not shipped: the walk on the bumps did not slow, uneven8 fell and forward
+# tracking too; its resume state, checkpoints/train/quad-robust-bumpy, stopped at 34
+# (docs/decisions.md, "The quad bumpy and quarter stages").
 BUMPY = Stage("bumpy", 300, init="checkpoints/train/quad-robust-fall-368/model_63.pt",
               env=replace(FALL_368.env, uneven_tracking=0.5), ppo=replace(FALL_368.ppo, action_std=None))
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY)
+# At half the weight the hind walk on the bumps sped up too, and at a quarter it held slow, which
+# averaged with its init made hind-robust.pt (learn/recipes/hind.py, the soup stage): the quarter
+# stage is bumpy at a quarter, from fall-368 63, to find a slow walk on the bumps to average with
+# 63.  In progress.
+QUARTER = Stage("quarter", 300, init=BUMPY.init, env=replace(BUMPY.env, uneven_tracking=0.25), ppo=BUMPY.ppo)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY, QUARTER)
 
 
 def default_config() -> Recipe:
