@@ -4,7 +4,7 @@ resume state of the flat-ground quad policy, with fallen starts so it learns to 
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, and calm, mirror, bumpy and quarter from fall-368."""
+weights, and calm, mirror, bumpy, quarter and swing from fall-368."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -95,9 +95,15 @@ BUMPY = Stage("bumpy", 300, init="checkpoints/train/quad-robust-fall-368/model_6
 # At half the weight the hind walk on the bumps sped up too, and at a quarter it held slow, which
 # averaged with its init made hind-robust.pt (learn/recipes/hind.py, the soup stage): the quarter
 # stage is bumpy at a quarter, from fall-368 63, to find a slow walk on the bumps to average with
-# 63.  In progress.
+# 63.  Not shipped: the walk on the bumps did not slow and uneven8 fell; its resume state,
+# checkpoints/train/quad-robust-quarter, stopped at 57 (docs/decisions.md, "The quad bumpy and
+# quarter stages").
 QUARTER = Stage("quarter", 300, init=BUMPY.init, env=replace(BUMPY.env, uneven_tracking=0.25), ppo=BUMPY.ppo)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY, QUARTER)
+# quad.pt's falls on 8 cm bumps begin at a calf, a swinging foot caught on a bump, and no quad
+# stage has paid for swing height: the swing stage is fall-368 with the swing-height penalty
+# (rewards.swing_height) at half the hind swing stage's weight, from its state at 63.  In progress.
+SWING = Stage("swing", 300, init=BUMPY.init, env=replace(FALL_368.env, swing_height=4.0), ppo=BUMPY.ppo)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY, QUARTER, SWING)
 
 
 def default_config() -> Recipe:
