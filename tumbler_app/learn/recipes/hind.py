@@ -216,10 +216,10 @@ FLATTER = Stage("flatter", 1000, init="checkpoints/train/hind-robust-settle/mode
 # checkpoints/train/hind-robust-half, stopped at 61 (docs/decisions.md, "The half stage").
 HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.pt",
              env=replace(SETTLE.env, uneven_tracking=0.5), ppo=SETTLE.ppo)
-# Every stage from settle 148 traded one ground for the other as it trained; the bumpy stage at
-# 140 was slower on the bumps and faster on flat ground than 148.  The soup stage is their weights
-# averaged (runner.average_with), both fine-tuned from the fall state at 176, with no training.
-# hind-robust.pt is this stage (docs/decisions.md, "The soup stage").
+# Every stage from settle 148 traded the bumps for flat-ground tracking or the reverse as it
+# trained.  The soup stage averages the weights of 148 and of bumpy 140, a fine-tune of 148, with
+# no training (runner.average_with): fine-tunes of one start lie in one basin, and the mean held
+# the bumps better than either.  hind-robust.pt is this stage (docs/decisions.md, "The soup stage").
 SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt",
              average=("checkpoints/train/hind-robust-bumpy/model_140.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,

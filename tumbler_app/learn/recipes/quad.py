@@ -101,11 +101,12 @@ BUMPY = Stage("bumpy", 300, init="checkpoints/train/quad-robust-fall-368/model_6
 QUARTER = Stage("quarter", 300, init=BUMPY.init, env=replace(BUMPY.env, uneven_tracking=0.25), ppo=BUMPY.ppo)
 # quad.pt's falls on 8 cm bumps begin at a calf, a swinging foot caught on a bump, and no quad
 # stage has paid for swing height: the swing stage is fall-368 with the swing-height penalty
-# (rewards.swing_height) at half the hind swing stage's weight, from its state at 63.  Not shipped:
-# the walk sped up and uneven8 stayed under 63's; its resume state, checkpoints/train/quad-robust-swing,
-# stopped at 185 (docs/decisions.md, "The quad swing stage").
+# (rewards.swing_height) at half the hind swing stage's weight, from its state at 63.  Not
+# shipped: the walk sped up and uneven8 stayed under 63's; its resume state,
+# checkpoints/train/quad-robust-swing, stopped at 185 (docs/decisions.md, "The quad swing stage").
 SWING = Stage("swing", 300, init=BUMPY.init, env=replace(FALL_368.env, swing_height=4.0), ppo=BUMPY.ppo)
-ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY, QUARTER, SWING)
+ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
+               QUARTER, SWING)
 
 
 def default_config() -> Recipe:
