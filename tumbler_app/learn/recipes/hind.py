@@ -2,8 +2,8 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
-high, plateau, broad, nudge, bumpy, flatter, half and soup (the settle and bumpy states averaged;
-shipped), from the kept resume state of the
+high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged;
+shipped) and rebumpy, from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -222,9 +222,14 @@ HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # the bumps better than either.  hind-robust.pt is this stage (docs/decisions.md, "The soup stage").
 SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt",
              average=("checkpoints/train/hind-robust-bumpy/model_140.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
+# The soup held the bumps better than both its members: the rebumpy stage is the bumpy stage
+# from the soup's weights, to find a slower walk on the bumps to average with the soup again.
+# In progress.
+REBUMPY = Stage("rebumpy", 1000, init="checkpoints/train/hind-robust-soup/model_0.pt", env=BUMPY.env, ppo=BUMPY.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
-               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP)
+               STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
+               REBUMPY)
 
 
 def default_config() -> Recipe:
