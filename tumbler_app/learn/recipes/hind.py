@@ -224,8 +224,8 @@ SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt"
              average=("checkpoints/train/hind-robust-bumpy/model_140.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 # The soup held the bumps better than both its members: the rebumpy stage is the bumpy stage
 # from the soup's weights, to find a slower walk on the bumps to average with the soup again.
-# Not shipped yet: its save at 91, kept, held the bumps better than the soup with flat-ground
-# tracking inside the bar, and awaits the full gate; its resume state,
+# Not shipped: its save at 91, kept, held the bumps better than the soup with flat-ground
+# tracking inside the bar, but the quad->hind switch fell under its bar; its resume state,
 # checkpoints/train/hind-robust-rebumpy, stopped at 107 (docs/decisions.md, "The rebumpy stage").
 REBUMPY = Stage("rebumpy", 1000, init="checkpoints/train/hind-robust-soup/model_0.pt", env=BUMPY.env, ppo=BUMPY.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
