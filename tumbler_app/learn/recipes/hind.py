@@ -3,7 +3,7 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged;
-shipped) and rebumpy, from the kept resume state of the
+shipped), rebumpy and resoup (the soup and rebumpy averaged), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -228,10 +228,14 @@ SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt"
 # tracking inside the bar, but the quad->hind switch fell under its bar; its resume state,
 # checkpoints/train/hind-robust-rebumpy, stopped at 107 (docs/decisions.md, "The rebumpy stage").
 REBUMPY = Stage("rebumpy", 1000, init="checkpoints/train/hind-robust-soup/model_0.pt", env=BUMPY.env, ppo=BUMPY.ppo)
+# Rebumpy 91 held the bumps better than the soup but lost the quad->hind switch: the resoup stage
+# averages the soup with it, with no training.  In progress.
+RESOUP = Stage("resoup", 0, init="checkpoints/train/hind-robust-soup/model_0.pt",
+               average=("checkpoints/train/hind-robust-rebumpy/model_91.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
-               REBUMPY)
+               REBUMPY, RESOUP)
 
 
 def default_config() -> Recipe:
