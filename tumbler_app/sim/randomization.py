@@ -14,7 +14,8 @@ latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
   motor strength U(0.8, 1.2): Walk These Ways; latency 0-20 ms: the Go1 loop's ~12 ms plus margin.
 WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping;
 WIDE_ROBOT_GAINS is WIDE with the Kp and Kd factors drawn per robot, as Walk These Ways draws them;
-WIDE_SLIPPERY is WIDE with a share of the floors drawn from the bottom of its friction range.
+WIDE_SLIPPERY is WIDE with a share of the floors drawn from the bottom of its friction range;
+WIDE_STURDY is both of those.
 """
 from __future__ import annotations
 
@@ -61,8 +62,10 @@ WIDE_ROBOT_GAINS = replace(WIDE, gains_per_robot=True)
 # share drawn from the range's bottom practises it more.
 SLIPPERY_FRICTION = (0.2, 0.35)
 WIDE_SLIPPERY = replace(WIDE, slippery_share=0.3)
+# both of the robustness suite's failing robots at once: soft gains per robot and slippery floors
+WIDE_STURDY = replace(WIDE, gains_per_robot=True, slippery_share=0.3)
 RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS,
-          "wide-slippery": WIDE_SLIPPERY}
+          "wide-slippery": WIDE_SLIPPERY, "wide-sturdy": WIDE_STURDY}
 TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 

@@ -3,7 +3,7 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged;
-shipped), rebumpy and resoup (the soup and rebumpy averaged), from the kept resume state of the
+shipped), rebumpy, resoup (the soup and rebumpy averaged) and sturdy, from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -232,10 +232,16 @@ REBUMPY = Stage("rebumpy", 1000, init="checkpoints/train/hind-robust-soup/model_
 # averages the soup with it, with no training.  In progress.
 RESOUP = Stage("resoup", 0, init="checkpoints/train/hind-robust-soup/model_0.pt",
                average=("checkpoints/train/hind-robust-rebumpy/model_91.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
+# The robustness suite's floor friction 0.25 and Kd x0.5 block every hind-robust save, and the grip
+# and gains stages each moved one of them a little while losing the bumps: the sturdy stage trains
+# on both at once (sim/randomization.py WIDE_STURDY) from the resoup's weights, for saves to average
+# back with it.  In progress.
+STURDY = Stage("sturdy", 1000, init="checkpoints/train/hind-robust-resoup/model_0.pt",
+               env=replace(SETTLE.env, randomization="wide-sturdy"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
-               REBUMPY, RESOUP)
+               REBUMPY, RESOUP, STURDY)
 
 
 def default_config() -> Recipe:
