@@ -264,6 +264,19 @@ def test_slippery_floors_are_a_share_of_the_envs_and_reach_the_models():
     assert (wide.dr.friction <= 0.35).mean() < 0.22
 
 
+def test_sturdy_draws_gains_per_robot_on_slippery_floors():
+    """wide-sturdy is both draws at once: one Kd factor per robot, and the slippery share of floors."""
+    env = TumblerEnv(EnvConfig(mode="hind", num_envs=400, threads=1, seed=5, randomization="wide-sturdy"))
+    act = env.index.actuator_ids
+    kd0 = -env.model.actuator_biasprm[act, 2]
+    kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+    np.testing.assert_allclose(kd, kd[:, :1].repeat(12, axis=1), rtol=1e-9)
+    assert 0.05 < (kd[:, 0] < 0.65).mean() < 0.17
+    mu = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models])
+    np.testing.assert_allclose(mu, env.dr.friction)
+    assert 0.33 < (mu <= 0.35).mean() < 0.47
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []
