@@ -351,7 +351,7 @@ def test_init_from_another_run(tmp_path):
 
 def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):
     """A 0-iteration stage with `average` writes the mean of init's and its members' weights as its
-    result, and run again it keeps that result rather than averaging it anew."""
+    result; run again it is done, and resumed it keeps that result rather than averaging it anew."""
     sim_env = pytest.importorskip("tumbler_app.sim.env")
     from tumbler_app.cli import main
     meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 8, "terrain": "plane", "seed": 0,
@@ -366,7 +366,9 @@ def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):
     common = ["train", "--recipe", "hind-robust", "--stage", "soup", "--run-dir", str(tmp_path / "run"),
               "--threads", "1", "--set", "num_envs=16", "--set", f"soup.init={members[0][0]}",
               "--set", f"soup.average=['{members[1][0]}', '{members[2][0]}']"]
-    for _ in range(2):
+    for run in range(3):
+        if run == 2:   # without its policy.pt the stage is not done: it resumes from model_0
+            (tmp_path / "run" / "soup" / "policy.pt").unlink()
         assert main(common) == 0
         soup = ckpt.read_checkpoint_file(tmp_path / "run" / "soup" / "policy.pt")["actor_state"]
         for key, value in soup.items():
@@ -376,7 +378,7 @@ def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):
         for key, value in critic.items():
             assert torch.allclose(value, sum(r.alg.critic.state_dict()[key] for _, r in members) / 3, atol=1e-6)
     out = capsys.readouterr().out
-    assert "averaged with 2 checkpoints" in out and "resumed from model_0.pt" in out
+    assert "averaged with 2 checkpoints" in out and "stage soup is done" in out and "resumed from model_0.pt" in out
     stored = json.loads((tmp_path / "run" / "soup" / "run.json").read_text())
     assert stored["average"] == [str(members[1][0]), str(members[2][0])]
     vanilla = TumblerRunner(StandInEnv(8, critic_dim=sim_env.CRITIC_DIM), train_config(ablation="vanilla"),

@@ -93,8 +93,9 @@ def _path(text: str) -> Path:
 
 
 def _done(stage_dir: Path, stage: Stage) -> bool:
-    progress = read_progress(stage_dir) if stage_dir.is_dir() else None
-    return bool(progress) and progress.get("iteration", 0) >= stage.iterations and (stage_dir / "policy.pt").is_file()
+    # a 0-iteration (soup) stage never trains, so it has no progress.json: its policy.pt is enough
+    progress = (read_progress(stage_dir) if stage_dir.is_dir() else None) or {}
+    return progress.get("iteration", 0) >= stage.iterations and (stage_dir / "policy.pt").is_file()
 
 
 def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
