@@ -2,8 +2,8 @@
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
-high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged;
-shipped), rebumpy, resoup (the soup and rebumpy averaged) and sturdy, from the kept resume state of the
+high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
+rebumpy, resoup (the soup and rebumpy averaged; shipped) and sturdy, from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -219,7 +219,8 @@ HALF = Stage("half", 1000, init="checkpoints/train/hind-robust-settle/model_148.
 # Every stage from settle 148 traded the bumps for flat-ground tracking or the reverse as it
 # trained.  The soup stage averages the weights of 148 and of bumpy 140, a fine-tune of 148, with
 # no training (runner.average_with): fine-tunes of one start lie in one basin, and the mean held
-# the bumps better than either.  hind-robust.pt is this stage (docs/decisions.md, "The soup stage").
+# the bumps better than either.  hind-robust.pt was this stage until the resoup stage
+# (docs/decisions.md, "The soup stage").
 SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt",
              average=("checkpoints/train/hind-robust-bumpy/model_140.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 # The soup held the bumps better than both its members: the rebumpy stage is the bumpy stage
@@ -229,7 +230,8 @@ SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt"
 # checkpoints/train/hind-robust-rebumpy, stopped at 107 (docs/decisions.md, "The rebumpy stage").
 REBUMPY = Stage("rebumpy", 1000, init="checkpoints/train/hind-robust-soup/model_0.pt", env=BUMPY.env, ppo=BUMPY.ppo)
 # Rebumpy 91 held the bumps better than the soup but lost the quad->hind switch: the resoup stage
-# averages the soup with it, with no training.  In progress.
+# averages the soup with it, with no training.  hind-robust.pt is this stage (docs/decisions.md,
+# "The resoup stage").
 RESOUP = Stage("resoup", 0, init="checkpoints/train/hind-robust-soup/model_0.pt",
                average=("checkpoints/train/hind-robust-rebumpy/model_91.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 # The robustness suite's floor friction 0.25 and Kd x0.5 block every hind-robust save, and the grip
