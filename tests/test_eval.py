@@ -14,6 +14,7 @@ from conftest import write_untrained_checkpoint
 from tumbler_app.cli import main
 
 SHIPPED_QUAD = Path(__file__).resolve().parents[1] / "checkpoints" / "quad.pt"
+SHIPPED_ROBUST_HIND = SHIPPED_QUAD.with_name("hind-robust.pt")
 
 
 def run_paper(tmp_path, checkpoint, name) -> dict:
@@ -122,6 +123,8 @@ def test_ablation_defaults_point_at_the_350_iteration_set():
     (["--suite", "paper", "--mode", "quad", "--friction", "3", "--repeats", "1", "--terrain", "plane"],
      "floor_friction must lie in [0.05, 2]"),
     (["--suite", "survival", "--mode", "quad", "--friction", "0.5"], "--friction applies to --suite paper only"),
+    (["--suite", "robustness", "--mode", "quad", "--condition", "lava"], "unknown condition lava"),
+    (["--suite", "survival", "--mode", "quad", "--condition", "kd0.5"], "--condition applies to --suite robustness only"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
     ckpt = write_untrained_checkpoint(tmp_path, "quad")
@@ -168,6 +171,59 @@ def test_a_fixed_floor_friction_changes_nothing_else_the_randomisation_draws():
     assert all((m.geom_friction[icy.dr.floor, 0] == 0.25).all() for m in icy.physics.models)
     assert len({m.body_mass[1] for m in icy.physics.models}) == 1
     drawn.close(), fixed.close(), icy.close()
+
+
+def test_each_robustness_condition_is_the_change_the_issue_names():
+    """Applied to the nominal robot, each condition changes its one quantity by the named amount
+    (Nms/rad, Nm, kg, floor friction, gain factors, 20 ms of latency) and nothing else of those."""
+    from tumbler_app.eval.robustness import CONDITIONS
+    from tumbler_app.sim.rollout import eval_env
+    from tumbler_app.sim.timing import CONTROL_DT, SUBSTEPS
+
+    def state(env):
+        m, act = env.physics.models[0], env.index.actuator_ids
+        return {"damping": m.dof_damping[env.dr.dofs].copy(), "frictionloss": m.dof_frictionloss[env.dr.dofs].copy(),
+                "trunk_kg": m.body_mass[env.dr.trunk], "floor": m.geom_friction[env.dr.floor, 0].copy(),
+                "kp": m.actuator_gainprm[act, 0].copy(), "kd": -m.actuator_biasprm[act, 2].copy(),
+                "latency_s": env.dr.latency[0] * CONTROL_DT / SUBSTEPS}
+    nominal = state(eval_env("quad", 2, seed=0, randomize=False))
+    expect = {"damping1.0": {"damping": nominal["damping"] + 1.0}, "frictionloss0.3": {"frictionloss": nominal["frictionloss"] + 0.3},
+              "payload3kg": {"trunk_kg": nominal["trunk_kg"] + 3.0}, "floor_friction0.25": {"floor": 0.25 + 0 * nominal["floor"]},
+              "kd0.5": {"kd": nominal["kd"] * 0.5}, "kd2": {"kd": nominal["kd"] * 2.0},
+              "motor0.8": {"kp": nominal["kp"] * 0.8, "kd": nominal["kd"] * 0.8}, "latency20ms": {"latency_s": 0.020},
+              "nominal": {}}
+    assert set(expect) == set(CONDITIONS)
+    for name, changed in expect.items():
+        env = eval_env("quad", 2, seed=0, randomize=False)
+        CONDITIONS[name](env)
+        got = state(env)
+        for key, value in {**nominal, **changed}.items():
+            np.testing.assert_allclose(got[key], value, rtol=1e-9, atol=1e-12, err_msg=f"{name}: {key}")
+        env.close()
+
+
+@pytest.mark.skipif(not SHIPPED_ROBUST_HIND.is_file(), reason="no shipped hind-robust policy")
+@pytest.mark.artifacts
+def test_robustness_suite_tells_the_shipped_hind_policy_from_random_weights(tmp_path):
+    """Two conditions, 8 agents, the full 20 s with both kicks: the shipped hind-robust policy stands
+    up and stays up, an untrained network never stands up, and every agent that is not upright has
+    exactly one cause."""
+    results = {}
+    for name, ckpt in (("trained", SHIPPED_ROBUST_HIND), ("untrained", write_untrained_checkpoint(tmp_path, "hind"))):
+        out = tmp_path / f"{name}.json"
+        assert main(["eval", "--suite", "robustness", "--mode", "hind", "--checkpoint", str(ckpt), "--agents", "8",
+                     "--condition", "nominal", "--condition", "kd0.5", "--out", str(tmp_path / "results"),
+                     "--json", str(out)]) == 0
+        results[name] = json.loads(out.read_text())
+    trained, untrained = results["trained"], results["untrained"]
+    assert {k: trained[k] for k in ("suite", "mode", "agents")} == {"suite": "robustness", "mode": "hind", "agents": 8}
+    assert list(trained["conditions"]) == ["nominal", "kd0.5"] and (tmp_path / "results" / "robustness_hind.png").is_file()
+    for result in (trained, untrained):
+        for c in result["conditions"].values():
+            assert sum(c["causes"].values()) == round((1 - c["upright_rate"]) * 8)
+    assert trained["conditions"]["nominal"]["upright_rate"] >= 7 / 8 and trained["conditions"]["nominal"]["vx_error"] < 0.3
+    assert all(c["upright_rate"] == 0.0 and c["causes"]["no_stand_up"] == 8 for c in untrained["conditions"].values())
+    assert untrained["passed"] is False
 
 
 def test_unknown_suite_is_refused(capsys):

@@ -6,7 +6,9 @@ change, commands drawn every 5 s uniformly within the mode's trained range, 0.5 
 random directions at 7 s and 14 s.  Bipedal agents start on four legs and must stand up within 3 s;
 an agent is upright when it passes survival's rule (no trunk, hip, thigh or calf contact, lifted
 feet up >= 90% of the time, standing at the end).  vx_error: mean |vx - commanded vx| of the agents
-that did not fail, after the stand-up."""
+that did not fail, after the stand-up.  causes: the agents that are not upright, each once, by the
+first rule it broke (no stand-up in 3 s, a fall within 2 s of a kick, another fall, lifted feet
+down, not standing at the end)."""
 from __future__ import annotations
 
 import numpy as np
@@ -77,12 +79,21 @@ def condition_run(policy, mode: str, condition: str, agents: int = 100, seed: in
         track.update(q, t)
         if t * CONTROL_DT >= 3.0:
             errors.append(np.abs(q["v_heading"][:, 0] - cmd[:, 0]))
-    ok = ~track.failed & track.standing(q) & (track.stand_step >= 0) & (track.stand_step * CONTROL_DT <= 3.0)
-    if mode != "quad":
-        ok &= track.lifted_air_fraction() >= 0.9
+    stood = (track.stand_step >= 0) & (track.stand_step * CONTROL_DT <= 3.0)
+    lifted = track.lifted_air_fraction() >= 0.9 if mode != "quad" else np.ones(agents, bool)
+    ok = ~track.failed & track.standing(q) & stood & lifted
+    after_kick = np.zeros(agents, bool)
+    for k in kicks:     # a fall within 2 s of a kick is the kick's
+        after_kick |= (track.failed_step >= k) & (track.failed_step < k + int(2.0 / CONTROL_DT))
+    # every agent that is not upright, once, by the first rule it broke: what blocks the bar
+    fell = stood & track.failed
+    causes = {"no_stand_up": int((~stood).sum()), "fell_after_kick": int((fell & after_kick).sum()),
+              "fell_otherwise": int((fell & ~after_kick).sum()),
+              "lifted_feet_down": int((stood & ~track.failed & ~lifted).sum()),
+              "down_at_end": int((stood & ~track.failed & lifted & ~track.standing(q)).sum())}
     env.close()
     e = np.array(errors)[:, ~track.failed]
-    return {"upright_rate": float(ok.mean()), "vx_error": float(e.mean()) if e.size else None}
+    return {"upright_rate": float(ok.mean()), "vx_error": float(e.mean()) if e.size else None, "causes": causes}
 
 
 def robustness_suite(policy, mode: str, agents: int = 100, seed: int = 0, conditions=None, progress=print) -> dict:
