@@ -391,6 +391,34 @@ def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):
     assert "does not fit this run's, so it cannot be averaged" in capsys.readouterr().err
 
 
+def test_a_soup_share_weights_the_members_and_an_older_critic_leaves_inits(tmp_path, capsys):
+    """average_share gives the members that share of the actor's mean; a member whose critic has
+    another input width (an older privileged input) still gives its actor, and init's critic stays."""
+    sim_env = pytest.importorskip("tumbler_app.sim.env")
+    from tumbler_app.cli import main
+    meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 8, "terrain": "plane", "seed": 0,
+            "iterations": 1}
+    made = []
+    for seed, critic_dim in ((1, sim_env.CRITIC_DIM), (2, sim_env.CRITIC_DIM - 5)):
+        torch.manual_seed(seed)
+        runner = TumblerRunner(StandInEnv(8, critic_dim=critic_dim), train_config(), tmp_path / f"m{seed}", meta, 1)
+        runner.logger.iterations_done = 1
+        made.append((runner.save_checkpoint(), runner))
+    (init, first), (older, second) = made
+    argv = ["train", "--recipe", "hind-robust", "--stage", "soup", "--run-dir", str(tmp_path / "run"), "--threads", "1",
+            "--set", "num_envs=16", "--set", f"soup.init={init}", "--set", f"soup.average=['{older}']",
+            "--set", "soup.average_share=0.25"]
+    assert main(argv) == 0
+    assert "actor averaged with 1 checkpoint 0.25 of it theirs (the critic kept" in capsys.readouterr().out
+    trained = ckpt.load_training_checkpoint(tmp_path / "run" / "soup" / "model_0.pt")
+    for key, value in trained["actor_state_dict"].items():
+        mix = 0.75 * first.alg.get_policy().state_dict()[key] + 0.25 * second.alg.get_policy().state_dict()[key]
+        assert torch.allclose(value, mix, atol=1e-6), key
+    for key, value in trained["critic_state_dict"].items():
+        assert torch.equal(value, first.alg.critic.state_dict()[key]), key
+    assert json.loads((tmp_path / "run" / "soup" / "run.json").read_text())["average_share"] == 0.25
+
+
 def training_lr(path):
     return ckpt.load_training_checkpoint(path)["optimizer_state_dict"]["param_groups"][0]["lr"]
 

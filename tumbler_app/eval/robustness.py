@@ -7,8 +7,8 @@ random directions at 7 s and 14 s.  Bipedal agents start on four legs and must s
 an agent is upright when it passes survival's rule (no trunk, hip, thigh or calf contact, lifted
 feet up >= 90% of the time, standing at the end).  vx_error: mean |vx - commanded vx| of the agents
 that did not fail, after the stand-up.  causes: the agents that are not upright, each once, by the
-first rule it broke (no stand-up in 3 s, a fall within 2 s of a kick, another fall, lifted feet
-down, not standing at the end)."""
+first rule it broke (no stand-up in 3 s, a fall within those 3 s after standing, a fall within 2 s
+of a kick, another fall, lifted feet down, not standing at the end)."""
 from __future__ import annotations
 
 import numpy as np
@@ -87,8 +87,10 @@ def condition_run(policy, mode: str, condition: str, agents: int = 100, seed: in
         after_kick |= (track.failed_step >= k) & (track.failed_step < k + int(2.0 / CONTROL_DT))
     # every agent that is not upright, once, by the first rule it broke: what blocks the bar
     fell = stood & track.failed
-    causes = {"no_stand_up": int((~stood).sum()), "fell_after_kick": int((fell & after_kick).sum()),
-              "fell_otherwise": int((fell & ~after_kick).sum()),
+    early = fell & (track.failed_step * CONTROL_DT < 3.0)    # up, then down within the stand-up's 3 s
+    causes = {"no_stand_up": int((~stood).sum()), "fell_in_stand_up": int(early.sum()),
+              "fell_after_kick": int((fell & ~early & after_kick).sum()),
+              "fell_otherwise": int((fell & ~early & ~after_kick).sum()),
               "lifted_feet_down": int((stood & ~track.failed & ~lifted).sum()),
               "down_at_end": int((stood & ~track.failed & lifted & ~track.standing(q)).sum())}
     env.close()

@@ -83,6 +83,11 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
     for member in stage.average:
         if not _path(member).is_file():
             raise UsageError(f"stage {stage.name}: average {member}: no such file")
+    share = stage.average_share
+    if share is not None and (not stage.average or isinstance(share, bool) or not isinstance(share, (int, float))
+                              or not 0.0 < share < 1.0):
+        raise UsageError(f"stage {stage.name}: average_share must be a number in (0, 1) and needs average, "
+                         f"got {share!r}")
     if stage.init == "previous" and recipe.stages.index(stage) == 0:
         raise UsageError(f"stage {stage.name}: the first stage cannot start from a previous one")
 
@@ -119,6 +124,7 @@ def stage_settings(args, recipe: Recipe, stage: Stage, base: Path) -> dict:
         "init": init, "checkpoint": newest_checkpoint(stage_dir) if resume else None,
         "critic_init": _path(stage.critic_init) if stage.critic_init and not resume else None,
         "average": [_path(p) for p in stage.average] if not resume else [],
+        "average_share": stage.average_share if not resume else None,
         "action_std": stage.ppo.action_std if not resume else None,
         "std_schedule": ((stage.ppo.action_std, stage.ppo.action_std_final, stage.iterations)
                          if stage.ppo.action_std_final is not None else None),

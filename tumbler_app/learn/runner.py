@@ -166,12 +166,17 @@ class TumblerRunner(OnPolicyRunner):
             return "actor and critic (new privileged inputs start at zero weight)"
         return "actor and critic"
 
-    def average_with(self, paths) -> str:
+    def average_with(self, paths, share: float | None = None) -> str:
         """A weight soup (Wortsman et al. 2022, "Model soups"): actor and critic become the mean of
-        their weights and those of each training checkpoint in paths.  Fine-tunes of one start lie
-        in one basin, where the mean of their weights is a policy between theirs."""
+        their weights and those of each training checkpoint in paths, in equal shares, or with the
+        members holding `share` of it together.  Fine-tunes of one start lie in one basin, where the
+        mean of their weights is a policy between theirs.  A member whose critic does not fit (an
+        older privileged input) leaves init's critic as it is; its actor must fit."""
+        n = len(paths)
+        own, each = (1.0 / (n + 1), 1.0 / (n + 1)) if share is None else (1.0 - share, share / n)
         models = {"actor_state_dict": self.alg.get_policy(), "critic_state_dict": self.alg.critic}
-        sums = {key: {k: v.detach().clone() for k, v in m.state_dict().items()} for key, m in models.items()}
+        sums = {key: {k: own * v.detach().clone() for k, v in m.state_dict().items()} for key, m in models.items()}
+        critic_from = []
         for path in paths:
             data = read_checkpoint_file(path)
             for key, total in sums.items():
@@ -180,12 +185,20 @@ class TumblerRunner(OnPolicyRunner):
                 if state is None:
                     raise CheckpointError(f"{path}: not a training checkpoint (averaging needs its {part})")
                 if set(state) != set(total) or any(state[k].shape != v.shape for k, v in total.items()):
+                    if part == "critic":
+                        critic_from.append(path)
+                        continue
                     raise CheckpointError(f"{path}: its {part} does not fit this run's, so it cannot be averaged")
                 for k in total:
-                    total[k] += state[k]
-        for key, m in models.items():
-            m.load_state_dict({k: v / (len(paths) + 1) for k, v in sums[key].items()}, strict=True)
-        return f"actor and critic averaged with {len(paths)} checkpoint{'s' if len(paths) != 1 else ''}"
+                    total[k] += each * state[k]
+        averaged = ["actor_state_dict"] + ([] if critic_from else ["critic_state_dict"])
+        for key in averaged:
+            models[key].load_state_dict(sums[key], strict=True)
+        shares = "in equal shares" if share is None else f"{share:g} of it theirs"
+        done = f"{'actor and critic' if not critic_from else 'actor'} averaged with {n} checkpoint{'s' if n != 1 else ''} {shares}"
+        if critic_from:
+            done += f" (the critic kept: {', '.join(Path(p).name for p in critic_from)} has one that does not fit)"
+        return done
 
     def _load_widened_critic(self, state: dict) -> bool:
         """A critic trained on fewer privileged inputs (appended last): copy its weights and give

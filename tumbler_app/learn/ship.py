@@ -46,7 +46,7 @@ def ship(run_checkpoint: Path, dest: Path, command: str) -> Path:
         "iterations": last.get("iteration"), "samples": last.get("samples"),
         "wall_s": last.get("wall_s"), "machine": machine(),
         "training": {k: run.get(k) for k in ("beta", "seed", "num_envs", "terrain", "init", "critic_init", "average",
-                                             "env_cfg", "versions")},
+                                             "average_share", "env_cfg", "versions")},
         "final_training_stats (mean of last 10 iterations)": {
             k: (sum(r[k] for r in recent if r.get(k) is not None) / max(1, sum(r.get(k) is not None for r in recent)))
             for k in ("mean_reward", "mean_episode_length", "estimator_loss", "samples_per_s")} if recent else {},

@@ -333,11 +333,12 @@ def _train(settings: dict) -> int:
                     env_cfg=plain_data(getattr(env, "cfg", {})), versions=_versions(),
                     init=str(settings["init"]) if settings["init"] else None, world_size=world.world_size,
                     critic_init=str(settings["critic_init"]) if settings.get("critic_init") else None,
-                    average=[str(p) for p in settings.get("average") or []])
+                    average=[str(p) for p in settings.get("average") or []],
+                    average_share=settings.get("average_share"))
     if settings["resume"]:
         stored = _read_run_file(run_dir)
         run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"),
-                        average=stored.get("average", []))
+                        average=stored.get("average", []), average_share=stored.get("average_share"))
     if world.is_main:
         (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
 
@@ -353,7 +354,7 @@ def _train(settings: dict) -> int:
         if critic is not None:
             loaded += f", the critic from {critic}"
         if settings.get("average"):
-            loaded += f", {runner.average_with(settings['average'])}"
+            loaded += f", {runner.average_with(settings['average'], settings.get('average_share'))}"
     if settings["action_std"] is not None:
         loaded += f", action std set to {runner.set_action_std(settings['action_std'])}"
     runner.alg.iteration = runner.current_learning_iteration

@@ -237,7 +237,8 @@ RESOUP = Stage("resoup", 0, init="checkpoints/train/hind-robust-soup/model_0.pt"
 # The robustness suite's floor friction 0.25 and Kd x0.5 block every hind-robust save, and the grip
 # and gains stages each moved one of them a little while losing the bumps: the sturdy stage trains
 # on both at once (sim/randomization.py WIDE_STURDY) from the resoup's weights, for saves to average
-# back with it.  In progress.
+# back with it.  Not shipped: the walk sped up and lost the bumps, and Kd x0.5 fell; its resume
+# state, checkpoints/train/hind-robust-sturdy, stopped at 79 (docs/decisions.md, "The sturdy stage").
 STURDY = Stage("sturdy", 1000, init="checkpoints/train/hind-robust-resoup/model_0.pt",
                env=replace(SETTLE.env, randomization="wide-sturdy"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
