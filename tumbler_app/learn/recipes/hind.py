@@ -3,7 +3,8 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
-rebumpy, resoup (the soup and rebumpy averaged; shipped) and sturdy, from the kept resume state of the
+rebumpy, resoup (the soup and rebumpy averaged; shipped), sturdy and ancestor (a share of
+hind.pt's weights mixed in), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -241,10 +242,17 @@ RESOUP = Stage("resoup", 0, init="checkpoints/train/hind-robust-soup/model_0.pt"
 # state, checkpoints/train/hind-robust-sturdy, stopped at 79 (docs/decisions.md, "The sturdy stage").
 STURDY = Stage("sturdy", 1000, init="checkpoints/train/hind-robust-resoup/model_0.pt",
                env=replace(SETTLE.env, randomization="wide-sturdy"), ppo=SETTLE.ppo)
+# The resoup falls on the robustness suite's slippery floor and halved Kd, which hind.pt, trained on
+# flat ground with narrow randomisation, mostly stands; the two share their first 4737 iterations.
+# The ancestor stage mixes a small share of hind.pt's actor (its resume state, hind-flat) into the
+# resoup's, with no training; the resoup's critic stays (hind-flat's has fewer privileged inputs).
+# In progress.
+ANCESTOR = Stage("ancestor", 0, init="checkpoints/train/hind-robust-resoup/model_0.pt",
+                 average=("checkpoints/base/hind-flat.pt",), average_share=0.1, env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
-               REBUMPY, RESOUP, STURDY)
+               REBUMPY, RESOUP, STURDY, ANCESTOR)
 
 
 def default_config() -> Recipe:
