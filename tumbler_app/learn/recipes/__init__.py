@@ -6,7 +6,8 @@ A stage's `init` is "fresh" (random weights), "previous" (the stage before it in
 path relative to the repository (a kept training checkpoint, never a shipped file that a recipe
 overwrites); `critic_init` names a training checkpoint for the critic when `init` is a policy file;
 `average` names training checkpoints whose weights are averaged with init's before the stage trains
-(a weight soup; with 0 iterations the average is the stage's result)."""
+(a weight soup; with 0 iterations the average is the stage's result), in equal shares or with
+`average_share` theirs together."""
 from __future__ import annotations
 
 import ast

@@ -3,8 +3,8 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
-rebumpy, resoup (the soup and rebumpy averaged; shipped), sturdy and ancestor (a share of
-hind.pt's weights mixed in), from the kept resume state of the
+rebumpy, resoup (the soup and rebumpy averaged), sturdy and ancestor (a share of hind.pt's
+weights mixed in; shipped), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -231,8 +231,8 @@ SOUP = Stage("soup", 0, init="checkpoints/train/hind-robust-settle/model_148.pt"
 # checkpoints/train/hind-robust-rebumpy, stopped at 107 (docs/decisions.md, "The rebumpy stage").
 REBUMPY = Stage("rebumpy", 1000, init="checkpoints/train/hind-robust-soup/model_0.pt", env=BUMPY.env, ppo=BUMPY.ppo)
 # Rebumpy 91 held the bumps better than the soup but lost the quad->hind switch: the resoup stage
-# averages the soup with it, with no training.  hind-robust.pt is this stage (docs/decisions.md,
-# "The resoup stage").
+# averages the soup with it, with no training.  hind-robust.pt was this stage until the ancestor
+# stage (docs/decisions.md, "The resoup stage").
 RESOUP = Stage("resoup", 0, init="checkpoints/train/hind-robust-soup/model_0.pt",
                average=("checkpoints/train/hind-robust-rebumpy/model_91.pt",), env=SETTLE.env, ppo=SETTLE.ppo)
 # The robustness suite's floor friction 0.25 and Kd x0.5 block every hind-robust save, and the grip
@@ -246,7 +246,7 @@ STURDY = Stage("sturdy", 1000, init="checkpoints/train/hind-robust-resoup/model_
 # flat ground with narrow randomisation, mostly stands; the two share their first 4737 iterations.
 # The ancestor stage mixes a small share of hind.pt's actor (its resume state, hind-flat) into the
 # resoup's, with no training; the resoup's critic stays (hind-flat's has fewer privileged inputs).
-# In progress.
+# hind-robust.pt is this stage (docs/decisions.md, "The ancestor stage").
 ANCESTOR = Stage("ancestor", 0, init="checkpoints/train/hind-robust-resoup/model_0.pt",
                  average=("checkpoints/base/hind-flat.pt",), average_share=0.1, env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
