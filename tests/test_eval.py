@@ -124,7 +124,8 @@ def test_ablation_defaults_point_at_the_350_iteration_set():
      "floor_friction must lie in [0.05, 2]"),
     (["--suite", "survival", "--mode", "quad", "--friction", "0.5"], "--friction applies to --suite paper only"),
     (["--suite", "robustness", "--mode", "quad", "--condition", "lava"], "unknown condition lava"),
-    (["--suite", "survival", "--mode", "quad", "--condition", "kd0.5"], "--condition applies to --suite robustness only"),
+    (["--suite", "survival", "--mode", "quad", "--condition", "kd0.5"],
+     "--condition applies to --suite robustness only"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, capsys, argv, message):
     ckpt = write_untrained_checkpoint(tmp_path, "quad")
@@ -187,8 +188,10 @@ def test_each_robustness_condition_is_the_change_the_issue_names():
                 "kp": m.actuator_gainprm[act, 0].copy(), "kd": -m.actuator_biasprm[act, 2].copy(),
                 "latency_s": env.dr.latency[0] * CONTROL_DT / SUBSTEPS}
     nominal = state(eval_env("quad", 2, seed=0, randomize=False))
-    expect = {"damping1.0": {"damping": nominal["damping"] + 1.0}, "frictionloss0.3": {"frictionloss": nominal["frictionloss"] + 0.3},
-              "payload3kg": {"trunk_kg": nominal["trunk_kg"] + 3.0}, "floor_friction0.25": {"floor": 0.25 + 0 * nominal["floor"]},
+    expect = {"damping1.0": {"damping": nominal["damping"] + 1.0},
+              "frictionloss0.3": {"frictionloss": nominal["frictionloss"] + 0.3},
+              "payload3kg": {"trunk_kg": nominal["trunk_kg"] + 3.0},
+              "floor_friction0.25": {"floor": np.full_like(nominal["floor"], 0.25)},
               "kd0.5": {"kd": nominal["kd"] * 0.5}, "kd2": {"kd": nominal["kd"] * 2.0},
               "motor0.8": {"kp": nominal["kp"] * 0.8, "kd": nominal["kd"] * 0.8}, "latency20ms": {"latency_s": 0.020},
               "nominal": {}}
@@ -217,11 +220,13 @@ def test_robustness_suite_tells_the_shipped_hind_policy_from_random_weights(tmp_
         results[name] = json.loads(out.read_text())
     trained, untrained = results["trained"], results["untrained"]
     assert {k: trained[k] for k in ("suite", "mode", "agents")} == {"suite": "robustness", "mode": "hind", "agents": 8}
-    assert list(trained["conditions"]) == ["nominal", "kd0.5"] and (tmp_path / "results" / "robustness_hind.png").is_file()
+    assert list(trained["conditions"]) == ["nominal", "kd0.5"]
+    assert (tmp_path / "results" / "robustness_hind.png").is_file()
     for result in (trained, untrained):
         for c in result["conditions"].values():
             assert sum(c["causes"].values()) == round((1 - c["upright_rate"]) * 8)
-    assert trained["conditions"]["nominal"]["upright_rate"] >= 7 / 8 and trained["conditions"]["nominal"]["vx_error"] < 0.3
+    nominal = trained["conditions"]["nominal"]
+    assert nominal["upright_rate"] >= 7 / 8 and nominal["vx_error"] < 0.3
     assert all(c["upright_rate"] == 0.0 and c["causes"]["no_stand_up"] == 8 for c in untrained["conditions"].values())
     assert untrained["passed"] is False
 

@@ -195,7 +195,8 @@ class TumblerRunner(OnPolicyRunner):
         for key in averaged:
             models[key].load_state_dict(sums[key], strict=True)
         shares = "in equal shares" if share is None else f"{share:g} of it theirs"
-        done = f"{'actor and critic' if not critic_from else 'actor'} averaged with {n} checkpoint{'s' if n != 1 else ''} {shares}"
+        what = "actor and critic" if not critic_from else "actor"
+        done = f"{what} averaged with {n} checkpoint{'s' if n != 1 else ''} {shares}"
         if critic_from:
             done += f" (the critic kept: {', '.join(Path(p).name for p in critic_from)} has one that does not fit)"
         return done

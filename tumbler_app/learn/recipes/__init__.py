@@ -61,7 +61,7 @@ class Stage:
     iterations: int
     init: str = "previous"
     critic_init: str | None = None     # a training checkpoint whose critic replaces init's (a policy file has none)
-    average: tuple = ()                # training checkpoints fine-tuned from one start, averaged with init in equal shares
+    average: tuple = ()                # training checkpoints sharing init's start, averaged with init's weights
     average_share: float | None = None  # the members' share of the mean together, init's the rest (None: equal shares)
     env: EnvStage = field(default_factory=EnvStage)
     ppo: PPOStage = field(default_factory=PPOStage)
