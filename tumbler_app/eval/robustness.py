@@ -81,7 +81,8 @@ def condition_run(policy, mode: str, condition: str, agents: int = 100, seed: in
             errors.append(np.abs(q["v_heading"][:, 0] - cmd[:, 0]))
     stood = (track.stand_step >= 0) & (track.stand_step * CONTROL_DT <= 3.0)
     lifted = track.lifted_air_fraction() >= 0.9 if mode != "quad" else np.ones(agents, bool)
-    ok = ~track.failed & track.standing(q) & stood & lifted
+    up = track.standing(q)
+    ok = ~track.failed & up & stood & lifted
     after_kick = np.zeros(agents, bool)
     for k in kicks:     # a fall within 2 s of a kick is the kick's
         after_kick |= (track.failed_step >= k) & (track.failed_step < k + int(2.0 / CONTROL_DT))
@@ -92,7 +93,7 @@ def condition_run(policy, mode: str, condition: str, agents: int = 100, seed: in
               "fell_after_kick": int((fell & ~early & after_kick).sum()),
               "fell_otherwise": int((fell & ~early & ~after_kick).sum()),
               "lifted_feet_down": int((stood & ~track.failed & ~lifted).sum()),
-              "down_at_end": int((stood & ~track.failed & lifted & ~track.standing(q)).sum())}
+              "down_at_end": int((stood & ~track.failed & lifted & ~up).sum())}
     env.close()
     e = np.array(errors)[:, ~track.failed]
     return {"upright_rate": float(ok.mean()), "vx_error": float(e.mean()) if e.size else None, "causes": causes}
