@@ -277,6 +277,20 @@ def test_sturdy_draws_gains_per_robot_on_slippery_floors():
     assert 0.33 < (mu <= 0.35).mean() < 0.47
 
 
+def test_soft_robots_have_every_kd_low_and_the_rest_draw_as_wide():
+    """wide-soft gives about 0.3 of the robots one Kd factor in U(0.4, 0.6) for all twelve joints,
+    the robustness suite's Kd x0.5; the others keep wide's per-joint draw."""
+    env = TumblerEnv(EnvConfig(mode="hind", num_envs=400, threads=1, seed=6, randomization="wide-soft"))
+    act = env.index.actuator_ids
+    kd0 = -env.model.actuator_biasprm[act, 2]
+    kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+    soft = np.ptp(kd, axis=1) < 1e-9
+    assert 0.23 < soft.mean() < 0.37
+    assert kd[soft].min() >= 0.4 - 1e-9 and kd[soft].max() <= 0.6 + 1e-9
+    assert kd[~soft].min() >= 0.5 - 1e-9 and kd[~soft].max() <= 2.0 + 1e-9
+    assert (kd[~soft].mean(axis=1) < 0.65).sum() == 0
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

@@ -15,7 +15,7 @@ latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
 WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping;
 WIDE_ROBOT_GAINS is WIDE with the Kp and Kd factors drawn per robot, as Walk These Ways draws them;
 WIDE_SLIPPERY is WIDE with a share of the floors drawn from the bottom of its friction range;
-WIDE_STURDY is both of those.
+WIDE_STURDY is both of those; WIDE_SOFT is WIDE with a share of robots whose every Kd is low.
 """
 from __future__ import annotations
 
@@ -45,6 +45,7 @@ class RandomizationRanges:
     undamped_share: float = 0.0        # envs that keep the model's own joint damping
     gains_per_robot: bool = False      # one Kp and one Kd factor for all twelve joints of a robot
     slippery_share: float = 0.0        # floors drawn from SLIPPERY_FRICTION instead of `friction`
+    soft_share: float = 0.0            # robots with one Kd factor from SOFT_KD for all twelve joints
 
 
 NARROW = RandomizationRanges()
@@ -64,8 +65,12 @@ SLIPPERY_FRICTION = (0.2, 0.35)
 WIDE_SLIPPERY = replace(WIDE, slippery_share=0.3)
 # both of the robustness suite's failing robots at once: soft gains per robot and slippery floors
 WIDE_STURDY = replace(WIDE, gains_per_robot=True, slippery_share=0.3)
+# Drawn per robot from U(0.5, 2.0), one robot in fifteen has every Kd as soft as the robustness
+# suite's Kd x0.5; a share drawn around it practises the soft servos more.
+SOFT_KD = (0.4, 0.6)
+WIDE_SOFT = replace(WIDE, soft_share=0.3)
 RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS,
-          "wide-slippery": WIDE_SLIPPERY, "wide-sturdy": WIDE_STURDY}
+          "wide-slippery": WIDE_SLIPPERY, "wide-sturdy": WIDE_STURDY, "wide-soft": WIDE_SOFT}
 TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 
@@ -119,6 +124,9 @@ class DomainRandomization:
         gains = (k, 1) if r.gains_per_robot else (k, 12)
         self.kp_factor[rows] = u(*r.kp_factor, gains)
         self.kd_factor[rows] = u(*r.kd_factor, gains)
+        if r.soft_share > 0:           # drawn only when asked for, as the slippery share
+            soft = rows[self.rng.random(k) < r.soft_share]
+            self.kd_factor[soft] = u(*SOFT_KD, (len(soft), 1))
         self.joint_offset[rows] = u(-r.joint_offset_rad, r.joint_offset_rad, (k, 12))
         self.latency[rows] = self.rng.integers(r.latency_substeps[0], r.latency_substeps[1] + 1, k)
         link_scale = u(*r.link_mass_scale, (k, len(self.links)))

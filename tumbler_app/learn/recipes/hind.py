@@ -3,8 +3,8 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 `hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
-rebumpy, resoup (the soup and rebumpy averaged), sturdy and ancestor (a share of hind.pt's
-weights mixed in; shipped), from the kept resume state of the
+rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of hind.pt's
+weights mixed in; shipped) and soft, from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -249,10 +249,18 @@ STURDY = Stage("sturdy", 1000, init="checkpoints/train/hind-robust-resoup/model_
 # hind-robust.pt is this stage (docs/decisions.md, "The ancestor stage").
 ANCESTOR = Stage("ancestor", 0, init="checkpoints/train/hind-robust-resoup/model_0.pt",
                  average=("checkpoints/base/hind-flat.pt",), average_share=0.1, env=SETTLE.env, ppo=SETTLE.ppo)
+# The ancestor's falls under the robustness suite's Kd x0.5 come mostly in the rear-up from four
+# legs, on soft servos that the wide per-joint draw never gives a whole robot: the soft stage rears
+# up as often as the rise stage (5 s episodes, three in four starts on four legs) with three in ten
+# robots' every Kd near halved (sim/randomization.py WIDE_SOFT), from the ancestor's weights, for
+# saves to average back with it.  In progress.
+SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
+             env=replace(SETTLE.env, randomization="wide-soft", reset_shares=RISE.env.reset_shares,
+                         episode_s=RISE.env.episode_s), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
-               REBUMPY, RESOUP, STURDY, ANCESTOR)
+               REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT)
 
 
 def default_config() -> Recipe:
