@@ -4,7 +4,7 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
 rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of hind.pt's
-weights mixed in; shipped) and soft, from the kept resume state of the
+weights mixed in; shipped), soft and softsoup (the ancestor and soft saves averaged), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -257,10 +257,16 @@ ANCESTOR = Stage("ancestor", 0, init="checkpoints/train/hind-robust-resoup/model
 SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
              env=replace(SETTLE.env, randomization="wide-soft", reset_shares=RISE.env.reset_shares,
                          episode_s=RISE.env.episode_s), ppo=SETTLE.ppo)
+# The soft stage's saves each stood the soft servos better than the ancestor, but fell more on the
+# slippery floor, and differed from save to save: the softsoup stage is the ancestor's weights half
+# and half with the mean of three soft saves, with no training.  In progress.
+SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
+                 average=tuple(f"checkpoints/train/hind-robust-soft/model_{i}.pt" for i in (55, 73, 127)),
+                 average_share=0.5, env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
-               REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT)
+               REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP)
 
 
 def default_config() -> Recipe:
