@@ -4,7 +4,7 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
 rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of hind.pt's
-weights mixed in; shipped), soft and softsoup (the ancestor and soft saves averaged), from the kept resume state of the
+weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped), from the kept resume state of the
 flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
@@ -246,20 +246,23 @@ STURDY = Stage("sturdy", 1000, init="checkpoints/train/hind-robust-resoup/model_
 # flat ground with narrow randomisation, mostly stands; the two share their first 4737 iterations.
 # The ancestor stage mixes a small share of hind.pt's actor (its resume state, hind-flat) into the
 # resoup's, with no training; the resoup's critic stays (hind-flat's has fewer privileged inputs).
-# hind-robust.pt is this stage (docs/decisions.md, "The ancestor stage").
+# hind-robust.pt was this stage until the softsoup stage (docs/decisions.md, "The ancestor stage").
 ANCESTOR = Stage("ancestor", 0, init="checkpoints/train/hind-robust-resoup/model_0.pt",
                  average=("checkpoints/base/hind-flat.pt",), average_share=0.1, env=SETTLE.env, ppo=SETTLE.ppo)
 # The ancestor's falls under the robustness suite's Kd x0.5 come mostly in the rear-up from four
 # legs, on soft servos that the wide per-joint draw never gives a whole robot: the soft stage rears
 # up as often as the rise stage (5 s episodes, three in four starts on four legs) with three in ten
 # robots' every Kd near halved (sim/randomization.py WIDE_SOFT), from the ancestor's weights, for
-# saves to average back with it.  In progress.
+# saves to average back with it.  Not shipped itself: its saves stood the soft servos better and the
+# slippery floor worse, each differently; its resume state, checkpoints/train/hind-robust-soft,
+# stopped at 179, with the softsoup stage's members kept (docs/decisions.md, "The soft stage").
 SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
              env=replace(SETTLE.env, randomization="wide-soft", reset_shares=RISE.env.reset_shares,
                          episode_s=RISE.env.episode_s), ppo=SETTLE.ppo)
 # The soft stage's saves each stood the soft servos better than the ancestor, but fell more on the
 # slippery floor, and differed from save to save: the softsoup stage is the ancestor's weights half
-# and half with the mean of three soft saves, with no training.  In progress.
+# and half with the mean of three soft saves, with no training.  hind-robust.pt is this stage
+# (docs/decisions.md, "The soft stage").
 SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
                  average=tuple(f"checkpoints/train/hind-robust-soft/model_{i}.pt" for i in (55, 73, 127)),
                  average_share=0.5, env=SETTLE.env, ppo=SETTLE.ppo)
