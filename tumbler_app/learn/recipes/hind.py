@@ -4,8 +4,8 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
 high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
 rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of hind.pt's
-weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped), from the kept resume state of the
-flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
+weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped), from the kept
+resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before
 the robust recipes; a kept copy, so shipping a new hind.pt does not change what this recipe starts
 from)."""
 from __future__ import annotations
@@ -259,9 +259,9 @@ ANCESTOR = Stage("ancestor", 0, init="checkpoints/train/hind-robust-resoup/model
 SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
              env=replace(SETTLE.env, randomization="wide-soft", reset_shares=RISE.env.reset_shares,
                          episode_s=RISE.env.episode_s), ppo=SETTLE.ppo)
-# The soft stage's saves each stood the soft servos better than the ancestor, but fell more on the
-# slippery floor, and differed from save to save: the softsoup stage is the ancestor's weights half
-# and half with the mean of three soft saves, with no training.  hind-robust.pt is this stage
+# The soft stage's best saves stood the soft servos better than the ancestor but fell more on the
+# slippery floor, and saves 9 iterations apart differed: the softsoup stage is the ancestor's
+# weights half and half with the mean of three soft saves, with no training.  hind-robust.pt is this stage
 # (docs/decisions.md, "The soft stage").
 SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
                  average=tuple(f"checkpoints/train/hind-robust-soft/model_{i}.pt" for i in (55, 73, 127)),
