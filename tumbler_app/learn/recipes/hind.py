@@ -1,13 +1,13 @@
 """Hind-leg recipes.  `hind`: from scratch, flat ground first, then getting up, then the robust
 stage on the mixed ground with wide randomisation, then the rear-up stage on the same ground.
-`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch, bumps,
-clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip, resettle,
-high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states averaged),
-rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of hind.pt's
-weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped), from the kept
-resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt, the weights of the
-hind.pt shipped before the robust recipes; a kept copy, so shipping a new hind.pt does not change
-what this recipe starts from)."""
+`hind-robust`: the robust and rear-up stages, then all-levels, shins, rise, stride, switch,
+bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip,
+resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
+averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
+hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
+slip, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt,
+the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
+hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -266,10 +266,17 @@ SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.
 SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
                  average=tuple(f"checkpoints/train/hind-robust-soft/model_{i}.pt" for i in (55, 73, 127)),
                  average_share=0.5, env=SETTLE.env, ppo=SETTLE.ppo)
+# The softsoup's falls on the robustness suite's slippery floor (friction 0.25) come mostly while
+# walking: the slip stage is the soft stage's starts on three in ten floors drawn from the bottom
+# of the friction range (sim/randomization.py WIDE_SLIPPERY), from the softsoup's weights, for saves
+# to average back with it.  In progress.
+SLIP = Stage("slip", 1000, init="checkpoints/train/hind-robust-softsoup/model_0.pt",
+             env=replace(SOFT.env, randomization="wide-slippery"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
-               REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP)
+               REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
+               SLIP)
 
 
 def default_config() -> Recipe:
