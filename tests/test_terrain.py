@@ -291,6 +291,18 @@ def test_soft_robots_have_every_kd_low_and_the_rest_draw_as_wide():
     assert (kd[~soft].mean(axis=1) < 0.65).sum() == 0
 
 
+def test_footing_draws_soft_robots_and_slippery_floors_independently():
+    """wide-footing is wide-soft on wide-slippery's floors, the two drawn independently."""
+    env = TumblerEnv(EnvConfig(mode="hind", num_envs=600, threads=1, seed=7, randomization="wide-footing"))
+    act = env.index.actuator_ids
+    kd0 = -env.model.actuator_biasprm[act, 2]
+    kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+    soft = np.ptp(kd, axis=1) < 1e-9
+    slippery = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models]) <= 0.35
+    assert 0.23 < soft.mean() < 0.37 and 0.33 < slippery.mean() < 0.47
+    assert 0.05 < (soft & slippery).mean() < 0.20     # independent draws: about 0.3 x 0.4
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

@@ -15,7 +15,8 @@ latency 0-15 ms.  WIDE is the robust recipes', each range from a public source:
 WIDE_UNDAMPED is WIDE with a quarter of the envs drawn without the added joint damping;
 WIDE_ROBOT_GAINS is WIDE with the Kp and Kd factors drawn per robot, as Walk These Ways draws them;
 WIDE_SLIPPERY is WIDE with a share of the floors drawn from the bottom of its friction range;
-WIDE_STURDY is both of those; WIDE_SOFT is WIDE with a share of robots whose every Kd is low.
+WIDE_STURDY is both of those; WIDE_SOFT is WIDE with a share of robots whose every Kd is low;
+WIDE_FOOTING is WIDE_SOFT on WIDE_SLIPPERY's floors.
 """
 from __future__ import annotations
 
@@ -69,8 +70,11 @@ WIDE_STURDY = replace(WIDE, gains_per_robot=True, slippery_share=0.3)
 # suite's Kd x0.5; a share drawn around it practises the soft servos more.
 SOFT_KD = (0.4, 0.6)
 WIDE_SOFT = replace(WIDE, soft_share=0.3)
+# the soft robots and the slippery floors at once, drawn independently
+WIDE_FOOTING = replace(WIDE, soft_share=0.3, slippery_share=0.3)
 RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS,
-          "wide-slippery": WIDE_SLIPPERY, "wide-sturdy": WIDE_STURDY, "wide-soft": WIDE_SOFT}
+          "wide-slippery": WIDE_SLIPPERY, "wide-sturdy": WIDE_STURDY, "wide-soft": WIDE_SOFT,
+          "wide-footing": WIDE_FOOTING}
 TRUNK_HALF_M = (0.125, 0.04, 0.057)   # the trunk box: where a payload can sit
 
 

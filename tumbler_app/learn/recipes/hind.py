@@ -5,9 +5,9 @@ bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, 
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
 hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-flat.pt,
-the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a new
-hind.pt does not change what this recipe starts from)."""
+slip, footing, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-
+flat.pt, the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a
+new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -269,14 +269,21 @@ SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/mod
 # The softsoup's falls on the robustness suite's slippery floor (friction 0.25) come mostly while
 # walking: the slip stage is the soft stage's starts on three in ten floors drawn from the bottom
 # of the friction range (sim/randomization.py WIDE_SLIPPERY), from the softsoup's weights, for saves
-# to average back with it.  In progress.
+# to average back with it.  Not shipped: the slippery floor stayed near the softsoup's and Kd x0.5
+# fell; its resume state, checkpoints/train/hind-robust-slip, stopped at 118 (docs/decisions.md,
+# "The slip and footing stages").
 SLIP = Stage("slip", 1000, init="checkpoints/train/hind-robust-softsoup/model_0.pt",
              env=replace(SOFT.env, randomization="wide-slippery"), ppo=SETTLE.ppo)
+# The slip stage's saves lost the softsoup's soft servos within 19 iterations, as the soft stage's
+# had lost the slippery floor: the footing stage is the soft stage's starts with both the soft
+# robots and the slippery floors (sim/randomization.py WIDE_FOOTING), from the softsoup's weights,
+# for saves to average back with it.  In progress.
+FOOTING = Stage("footing", 1000, init=SLIP.init, env=replace(SOFT.env, randomization="wide-footing"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP)
+               SLIP, FOOTING)
 
 
 def default_config() -> Recipe:
