@@ -5,9 +5,9 @@ bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, 
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
 hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, footing, from the kept resume state of the flat-ground hind policy (checkpoints/base/hind-
-flat.pt, the weights of the hind.pt shipped before the robust recipes; a kept copy, so shipping a
-new hind.pt does not change what this recipe starts from)."""
+slip, footing, from the kept resume state of the flat-ground hind policy
+(checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
+kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
 
 from dataclasses import replace
