@@ -279,8 +279,8 @@ SLIP = Stage("slip", 1000, init="checkpoints/train/hind-robust-softsoup/model_0.
 # robots and the slippery floors (sim/randomization.py WIDE_FOOTING), from the softsoup's weights,
 # for saves to average back with it.  Not shipped: raw saves stood both, but walked fast and lost
 # the bumps, and their mixes with the softsoup lost the bumps or the slippery floor; its resume
-# state, checkpoints/train/hind-robust-footing, stopped at 56 (docs/decisions.md, "The slip and
-# footing stages").
+# state, checkpoints/train/hind-robust-footing, stopped at 56, with model_33 kept (docs/decisions.md,
+# "The slip and footing stages").
 FOOTING = Stage("footing", 1000, init=SLIP.init, env=replace(SOFT.env, randomization="wide-footing"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
