@@ -5,7 +5,7 @@ bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, 
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
 hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, footing, from the kept resume state of the flat-ground hind policy
+slip, footing, footbumpy, from the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -282,11 +282,16 @@ SLIP = Stage("slip", 1000, init="checkpoints/train/hind-robust-softsoup/model_0.
 # state, checkpoints/train/hind-robust-footing, stopped at 56, with model_33 kept (docs/decisions.md,
 # "The slip and footing stages").
 FOOTING = Stage("footing", 1000, init=SLIP.init, env=replace(SOFT.env, randomization="wide-footing"), ppo=SETTLE.ppo)
+# Footing 33 stood both failing robustness conditions but walked the bumps fast and fell there;
+# the bumpy stage slowed settle 148's walk on the bumps with a quarter of the tracking weight there.
+# The footbumpy stage is the bumpy stage on wide-footing from footing 33.  In progress.
+FOOTBUMPY = Stage("footbumpy", 1000, init="checkpoints/train/hind-robust-footing/model_33.pt",
+                  env=replace(BUMPY.env, randomization="wide-footing"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING)
+               SLIP, FOOTING, FOOTBUMPY)
 
 
 def default_config() -> Recipe:
