@@ -284,7 +284,9 @@ SLIP = Stage("slip", 1000, init="checkpoints/train/hind-robust-softsoup/model_0.
 FOOTING = Stage("footing", 1000, init=SLIP.init, env=replace(SOFT.env, randomization="wide-footing"), ppo=SETTLE.ppo)
 # Footing 33 stood both failing robustness conditions but walked the bumps fast and fell there;
 # the bumpy stage slowed settle 148's walk on the bumps with a quarter of the tracking weight there.
-# The footbumpy stage is the bumpy stage on wide-footing from footing 33.  In progress.
+# The footbumpy stage is the bumpy stage on wide-footing from footing 33.  Not shipped: uneven8
+# rose a little and both conditions fell; its resume state, checkpoints/train/hind-robust-footbumpy,
+# stopped at 158 (docs/decisions.md, "The slip and footing stages").
 FOOTBUMPY = Stage("footbumpy", 1000, init="checkpoints/train/hind-robust-footing/model_33.pt",
                   env=replace(BUMPY.env, randomization="wide-footing"), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
