@@ -264,12 +264,17 @@ def test_slippery_floors_are_a_share_of_the_envs_and_reach_the_models():
     assert (wide.dr.friction <= 0.35).mean() < 0.22
 
 
+def _kd_factors(env):
+    """Each env's Kd factor per joint, read back from its model (the bias term holds Kd times strength)."""
+    act = env.index.actuator_ids
+    kd0 = -env.model.actuator_biasprm[act, 2]
+    return -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+
+
 def test_sturdy_draws_gains_per_robot_on_slippery_floors():
     """wide-sturdy is both draws at once: one Kd factor per robot, and the slippery share of floors."""
     env = TumblerEnv(EnvConfig(mode="hind", num_envs=400, threads=1, seed=5, randomization="wide-sturdy"))
-    act = env.index.actuator_ids
-    kd0 = -env.model.actuator_biasprm[act, 2]
-    kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+    kd = _kd_factors(env)
     np.testing.assert_allclose(kd, kd[:, :1].repeat(12, axis=1), rtol=1e-9)
     assert 0.05 < (kd[:, 0] < 0.65).mean() < 0.17
     mu = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models])
@@ -281,9 +286,7 @@ def test_soft_robots_have_every_kd_low_and_the_rest_draw_as_wide():
     """wide-soft gives about 0.3 of the robots one Kd factor in U(0.4, 0.6) for all twelve joints,
     the robustness suite's Kd x0.5; the others keep wide's per-joint draw."""
     env = TumblerEnv(EnvConfig(mode="hind", num_envs=400, threads=1, seed=6, randomization="wide-soft"))
-    act = env.index.actuator_ids
-    kd0 = -env.model.actuator_biasprm[act, 2]
-    kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+    kd = _kd_factors(env)
     soft = np.ptp(kd, axis=1) < 1e-9
     assert 0.23 < soft.mean() < 0.37
     assert kd[soft].min() >= 0.4 - 1e-9 and kd[soft].max() <= 0.6 + 1e-9
@@ -294,9 +297,7 @@ def test_soft_robots_have_every_kd_low_and_the_rest_draw_as_wide():
 def test_footing_draws_soft_robots_and_slippery_floors_independently():
     """wide-footing is wide-soft on wide-slippery's floors, the two drawn independently."""
     env = TumblerEnv(EnvConfig(mode="hind", num_envs=600, threads=1, seed=7, randomization="wide-footing"))
-    act = env.index.actuator_ids
-    kd0 = -env.model.actuator_biasprm[act, 2]
-    kd = -np.array([m.actuator_biasprm[act, 2] for m in env.physics.models]) / kd0 / env.dr.motor_strength
+    kd = _kd_factors(env)
     soft = np.ptp(kd, axis=1) < 1e-9
     slippery = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models]) <= 0.35
     assert 0.23 < soft.mean() < 0.37 and 0.33 < slippery.mean() < 0.47

@@ -71,7 +71,7 @@ WIDE_STURDY = replace(WIDE, gains_per_robot=True, slippery_share=0.3)
 SOFT_KD = (0.4, 0.6)
 WIDE_SOFT = replace(WIDE, soft_share=0.3)
 # the soft robots and the slippery floors at once, drawn independently
-WIDE_FOOTING = replace(WIDE, soft_share=0.3, slippery_share=0.3)
+WIDE_FOOTING = replace(WIDE_SOFT, slippery_share=WIDE_SLIPPERY.slippery_share)
 RANGES = {"narrow": NARROW, "wide": WIDE, "wide-undamped": WIDE_UNDAMPED, "wide-robot-gains": WIDE_ROBOT_GAINS,
           "wide-slippery": WIDE_SLIPPERY, "wide-sturdy": WIDE_STURDY, "wide-soft": WIDE_SOFT,
           "wide-footing": WIDE_FOOTING}

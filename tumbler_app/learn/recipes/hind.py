@@ -261,8 +261,8 @@ SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.
                          episode_s=RISE.env.episode_s), ppo=SETTLE.ppo)
 # The soft stage's best saves stood the soft servos better than the ancestor but fell more on the
 # slippery floor, and saves 9 iterations apart differed: the softsoup stage is the ancestor's
-# weights half and half with the mean of three soft saves, with no training.  hind-robust.pt is this stage
-# (docs/decisions.md, "The soft stage").
+# weights half and half with the mean of three soft saves, with no training.  hind-robust.pt is
+# this stage (docs/decisions.md, "The soft stage").
 SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
                  average=tuple(f"checkpoints/train/hind-robust-soft/model_{i}.pt" for i in (55, 73, 127)),
                  average_share=0.5, env=SETTLE.env, ppo=SETTLE.ppo)
