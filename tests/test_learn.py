@@ -37,9 +37,10 @@ class StandInEnv:
 
     num_actions = 12
 
-    def __init__(self, num_envs: int = 32, seed: int = 0, critic_dim: int = CRITIC_DIM):
+    def __init__(self, num_envs: int = 32, seed: int = 0, critic_dim: int = CRITIC_DIM, estimate_dim: int = 6):
         self.num_envs = num_envs
         self.critic_dim = critic_dim
+        self.estimate_dim = estimate_dim
         self.max_episode_length = 50
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
         self.device = "cpu"
@@ -53,7 +54,7 @@ class StandInEnv:
             "policy": history[:, -45:].clone(),
             "history": history,
             "critic": torch.randn(n, self.critic_dim, generator=g),
-            "estimator_target": history[:, :6] * 0.5,
+            "estimator_target": history[:, :self.estimate_dim] * 0.5,
         }, batch_size=[n])
 
     def step(self, actions: torch.Tensor):
@@ -347,6 +348,39 @@ def test_init_from_another_run(tmp_path):
     vanilla = TumblerRunner(StandInEnv(8), train_config(ablation="vanilla"), tmp_path / "v", meta, 1)
     with pytest.raises(ckpt.CheckpointError, match="does not fit"):
         vanilla.init_from(policy_file)
+
+
+def test_a_friction_estimate_starts_from_a_paper_estimator_unchanged(tmp_path):
+    """A run whose estimator also learns the floor friction starts from a 6-output policy with the
+    new output and actor input at zero weight: the same actions, a friction guess of 0, and then
+    the regression loss counts the friction term, and training moves both off zero."""
+    meta = {"mode": "hind", "ablation": "none", "beta": 0.5, "num_envs": 16, "terrain": "plane", "seed": 0,
+            "iterations": 1}
+    torch.manual_seed(1)
+    source = TumblerRunner(StandInEnv(16), train_config(), tmp_path / "paper", meta, 1)
+    policy_file = source.save_deploy_policy(tmp_path / "paper.pt")
+    env = StandInEnv(16, estimate_dim=7)
+    target = TumblerRunner(env, train_config(), tmp_path / "friction", meta, 3, save_minutes=0.0)
+    assert "zero weight" in target.init_from(policy_file)
+    obs = env.get_observations()
+    paper, friction = ckpt.load_policy(policy_file), target.alg.get_policy()
+    with torch.no_grad():
+        mean = friction(obs)
+    action, estimate = paper(obs["policy"].numpy(), obs["history"].numpy())
+    np.testing.assert_allclose(mean.numpy(), action, atol=1e-5)
+    np.testing.assert_allclose(friction.last_estimate[:, :6].numpy(), estimate, atol=1e-5)
+    assert torch.all(friction.last_estimate[:, 6] == 0)
+    losses = friction.estimator_losses(obs)
+    err = (friction.last_estimate - obs["estimator_target"]).square()
+    assert torch.allclose(losses["estimator_friction"], err[:, 6].mean())
+    assert torch.allclose(losses["estimator"], err[:, :3].mean() + err[:, 3:6].mean() + err[:, 6].mean())
+    target.learn(3)
+    target.save_checkpoint()
+    assert friction.estimator[-1].weight[6].abs().sum() > 0 and friction.mlp[0].weight[:, -1].abs().sum() > 0
+    logged = json.loads((tmp_path / "friction" / "history.jsonl").read_text().splitlines()[-1])
+    assert "estimator_friction" in logged["losses"]
+    shipped = ckpt.load_policy(tmp_path / "friction" / "model_3.pt")     # and it deploys with 7 outputs
+    assert shipped(obs["policy"].numpy(), obs["history"].numpy())[1].shape == (16, 7)
 
 
 def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):

@@ -304,6 +304,21 @@ def test_footing_draws_soft_robots_and_slippery_floors_independently():
     assert 0.05 < (soft & slippery).mean() < 0.20     # independent draws: about 0.3 x 0.4
 
 
+def test_the_friction_estimate_target_is_each_robots_floor_friction():
+    """With estimate_friction the estimator's 7th target is the friction of the floor each robot
+    walks on, read back from its model; without it the target is the paper's 6."""
+    env = TumblerEnv(EnvConfig(mode="hind", num_envs=64, threads=1, seed=3, randomization="wide-slippery",
+                               estimate_friction=True))
+    env.step(torch.zeros(64, 12))
+    target = env.get_observations()["estimator_target"].numpy()
+    floor = np.array([m.geom_friction[env.dr.floor[0], 0] for m in env.physics.models])
+    assert target.shape == (64, 7)
+    np.testing.assert_allclose(target[:, 6], floor, rtol=1e-6)
+    assert floor.min() < 0.35 and floor.max() > 0.9        # the slippery share and the rest
+    plain = TumblerEnv(EnvConfig(mode="hind", num_envs=4, threads=1, seed=3))
+    assert plain.get_observations()["estimator_target"].shape == (4, 6)
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

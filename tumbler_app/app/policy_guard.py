@@ -30,9 +30,9 @@ class GuardedController(control.Controller):
         try:
             action, estimate = self.policy(obs, history)
             action, estimate = np.asarray(action, float), np.asarray(estimate, float)
-            if action.shape != (1, 12) or estimate.shape != (1, ob.ESTIMATE_DIM):
+            if action.shape != (1, 12) or estimate.shape not in [(1, d) for d in ob.ESTIMATE_DIMS]:
                 raise BadOutput(f"returned shapes {action.shape} and {estimate.shape}, "
-                                 f"not (1, 12) and (1, {ob.ESTIMATE_DIM})")
+                                 f"not (1, 12) and (1, {' or '.join(map(str, ob.ESTIMATE_DIMS))})")
             # the estimate may be NaN: a policy without an estimator (vanilla) has none to give
             if not np.isfinite(action).all():
                 raise BadOutput("returned a NaN or inf action")

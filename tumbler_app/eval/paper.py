@@ -166,9 +166,13 @@ def estimator_suite(policy, mode: str, agents: int = 32, seconds: float = 10.0, 
         q = run.step()
         est.append(run.estimate.copy())
         true.append(obs_target)
+    friction = env.dr.friction.copy()
     env.close()
-    e, y = np.array(est), np.array(true)           # (T, agents, 6)
-    rmse = np.sqrt(((e - y) ** 2).mean(axis=(0, 1)))
-    return {"suite": "estimator", "mode": mode, "agents": agents, "seconds": seconds,
-            "velocity_rmse": rmse[:3].tolist(), "com_cop_rmse": rmse[3:].tolist(),
-            "trace_estimate": e[:, 0].tolist(), "trace_true": y[:, 0].tolist()}
+    e, y = np.array(est), np.array(true)           # (T, agents, 6 or 7), (T, agents, 6)
+    rmse = np.sqrt(((e[..., :6] - y) ** 2).mean(axis=(0, 1)))
+    out = {"suite": "estimator", "mode": mode, "agents": agents, "seconds": seconds,
+           "velocity_rmse": rmse[:3].tolist(), "com_cop_rmse": rmse[3:].tolist(),
+           "trace_estimate": e[:, 0, :6].tolist(), "trace_true": y[:, 0].tolist()}
+    if e.shape[-1] > 6:     # an estimator that guesses the floor friction, against each agent's drawn one
+        out["friction_rmse"] = float(np.sqrt(((e[..., 6] - friction) ** 2).mean()))
+    return out

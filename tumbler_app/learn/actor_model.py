@@ -12,8 +12,8 @@ from tensordict import TensorDict
 
 from rsl_rl.models import MLPModel
 
-from tumbler_app.learn.networks import (ACTOR_HIDDEN, COM_COP_SLICE, ESTIMATOR_HIDDEN, VELOCITY_SLICE,
-                                        actor_input, build_estimator)
+from tumbler_app.learn.networks import (ACTOR_HIDDEN, COM_COP_SLICE, ESTIMATOR_HIDDEN, FRICTION_SLICE,
+                                        VELOCITY_SLICE, actor_input, build_estimator)
 
 TARGET_SET = "estimator_target"   # obs_groups key naming the regression target group(s)
 
@@ -60,7 +60,8 @@ class TumblerActorModel(MLPModel):
         return actor_input(o_t, self.last_estimate)
 
     def estimator_losses(self, obs: TensorDict) -> dict[str, torch.Tensor] | None:
-        """Paper eq. 15 on the estimate of the last forward pass: MSE(v) + MSE(c), plus its parts."""
+        """Paper eq. 15 on the estimate of the last forward pass: MSE(v) + MSE(c), plus its parts;
+        with a friction output, + MSE(mu)."""
         if not self.use_estimator:
             return None
         if self.last_estimate is None or not self.target_groups:
@@ -69,7 +70,11 @@ class TumblerActorModel(MLPModel):
         err = (self.last_estimate - target).square()
         velocity = err[:, VELOCITY_SLICE].mean()
         com_cop = err[:, COM_COP_SLICE].mean()
-        return {"estimator": velocity + com_cop, "estimator_velocity": velocity, "estimator_com_cop": com_cop}
+        losses = {"estimator": velocity + com_cop, "estimator_velocity": velocity, "estimator_com_cop": com_cop}
+        if err.shape[-1] > FRICTION_SLICE.start:
+            losses["estimator_friction"] = err[:, FRICTION_SLICE].mean()
+            losses["estimator"] = losses["estimator"] + losses["estimator_friction"]
+        return losses
 
     def as_jit(self):
         raise NotImplementedError("export TumblerNet with tumbler_app.learn.export, not rsl-rl's exporter")

@@ -22,7 +22,7 @@ import torch
 
 from tumbler_app.learn.networks import ESTIMATOR_HIDDEN, NUM_ACTIONS, TumblerNet
 from tumbler_app.sim.modes import MODE_NAMES
-from tumbler_app.sim.observations import ESTIMATE_DIM, HISTORY_DIM, OBS_DIM
+from tumbler_app.sim.observations import ESTIMATE_DIMS, HISTORY_DIM, OBS_DIM
 
 FORMAT = "tumbler-policy"
 VERSION = 1
@@ -132,7 +132,8 @@ def build_net(state: dict, meta: dict, source: Path) -> TumblerNet:
     if not actor or any(len(s) != 2 for s in actor + estimator):
         raise CheckpointError(f"{source}: no actor MLP weights (mlp.<n>.weight) in the actor state")
     use_estimator = bool(estimator)
-    expected_in = OBS_DIM + ESTIMATE_DIM if use_estimator else OBS_DIM
+    estimate_dim = estimator[-1][0] if use_estimator else ESTIMATE_DIMS[0]
+    expected_in = OBS_DIM + estimate_dim if use_estimator else OBS_DIM
     problems = []
     if actor[0][1] != expected_in:
         problems.append(f"actor input {actor[0][1]} != {expected_in}")
@@ -140,11 +141,11 @@ def build_net(state: dict, meta: dict, source: Path) -> TumblerNet:
         problems.append(f"actor output {actor[-1][0]} != {NUM_ACTIONS}")
     if use_estimator and estimator[0][1] != HISTORY_DIM:
         problems.append(f"estimator input {estimator[0][1]} != {HISTORY_DIM}")
-    if use_estimator and estimator[-1][0] != ESTIMATE_DIM:
-        problems.append(f"estimator output {estimator[-1][0]} != {ESTIMATE_DIM}")
+    if use_estimator and estimate_dim not in ESTIMATE_DIMS:
+        problems.append(f"estimator output {estimate_dim} not one of {ESTIMATE_DIMS}")
     if problems:
         raise CheckpointError(f"{source}: wrong shapes for a TumblerNet policy: {'; '.join(problems)}")
-    net = TumblerNet(use_estimator=use_estimator,
+    net = TumblerNet(use_estimator=use_estimator, estimate_dim=estimate_dim,
                      actor_hidden=[s[0] for s in actor[:-1]],
                      estimator_hidden=[s[0] for s in estimator[:-1]] if use_estimator else ESTIMATOR_HIDDEN,
                      activation=meta.get("activation", "elu"),
@@ -221,10 +222,11 @@ class Policy:
         self.has_estimator: bool = net.use_estimator
 
     def __call__(self, obs: np.ndarray, history: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """obs (B, 45), history (B, 180) float32 -> actions (B, 12), estimate (B, 6).
+        """obs (B, 45), history (B, 180) float32 -> actions (B, 12), estimate (B, 6 or 7).
 
-        The estimate is [body velocity (m/s), CoM - CoP (m)] in the base frame; all NaN for a
-        policy without an estimator (vanilla ablation)."""
+        The estimate is [body velocity (m/s), CoM - CoP (m)] in the base frame, then the floor
+        friction where the estimator has learnt it; all NaN for a policy without an estimator
+        (vanilla ablation)."""
         obs = _as_batch(obs, OBS_DIM, "obs")
         history = _as_batch(history, HISTORY_DIM, "history")
         small = obs.shape[0] <= SINGLE_THREAD_ROWS

@@ -110,7 +110,7 @@ def export_policy(checkpoint: Path, out_dir: Path) -> dict:
     differences = verify_exports(policy, ts_path, onnx_path)
     report = {"checkpoint": str(checkpoint), "mode": policy.mode, "ablation": policy.ablation,
               "inputs": {"obs": [None, OBS_DIM], "history": [None, HISTORY_DIM]},
-              "outputs": {"action": [None, 12], "estimate": [None, 6]},
+              "outputs": {"action": [None, 12], "estimate": [None, policy.net.estimate_dim]},
               "torchscript": str(ts_path), "onnx": str(onnx_path),
               "max_abs_difference": differences, "tolerance": TOLERANCE,
               "ok": all(d <= TOLERANCE for d in differences.values())}

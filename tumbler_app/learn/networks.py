@@ -3,6 +3,9 @@
   estimator E: history o_t^H (180) -> MLP [256, 128] ReLU -> e_hat (6) = [v_hat (3), c_hat (3)]
   actor pi:    [v_hat, o_t, c_hat] (51) -> MLP [512, 256, 128] ELU -> action mean (12)
 
+An estimator trained with EnvConfig.estimate_friction has a 7th output, the floor friction mu_hat,
+which the actor reads last: [v_hat, o_t, c_hat, mu_hat] (52).
+
 `TumblerNet` is the deterministic policy used for deployment and export.  The rsl-rl training
 model (`actor_model.TumblerActorModel`) holds the same two submodules under the same names
 (`estimator`, `mlp`), so one state dict serves training, deployment and export.
@@ -12,7 +15,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from tumbler_app.sim.observations import ESTIMATE_DIM, HISTORY_DIM, OBS_DIM
+from tumbler_app.sim.observations import ESTIMATE_DIM, FRICTION_INDEX, HISTORY_DIM, OBS_DIM
 
 NUM_ACTIONS = 12
 ACTOR_HIDDEN = (512, 256, 128)
@@ -20,6 +23,7 @@ CRITIC_HIDDEN = (512, 256, 128)
 ESTIMATOR_HIDDEN = (256, 128)
 VELOCITY_SLICE = slice(0, 3)      # e_hat[:, 0:3] = body velocity (m/s, base frame)
 COM_COP_SLICE = slice(3, 6)       # e_hat[:, 3:6] = CoM - CoP (m, base frame)
+FRICTION_SLICE = slice(FRICTION_INDEX, FRICTION_INDEX + 1)   # e_hat[:, 6], where estimated: floor friction
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh}
 
@@ -42,9 +46,12 @@ def build_estimator(history_dim: int = HISTORY_DIM, hidden_dims=ESTIMATOR_HIDDEN
 
 
 def actor_input(obs: torch.Tensor, estimate: torch.Tensor) -> torch.Tensor:
-    """[v_hat, o_t, c_hat], the paper's order.  The estimate is deliberately NOT detached: the
-    policy gradient trains the estimator too (paper eq. 16)."""
-    return torch.cat([estimate[:, VELOCITY_SLICE], obs, estimate[:, COM_COP_SLICE]], dim=-1)
+    """[v_hat, o_t, c_hat], the paper's order, then mu_hat where estimated.  The estimate is
+    deliberately NOT detached: the policy gradient trains the estimator too (paper eq. 16)."""
+    parts = [estimate[:, VELOCITY_SLICE], obs, estimate[:, COM_COP_SLICE]]
+    if estimate.shape[-1] > FRICTION_INDEX:
+        parts.append(estimate[:, FRICTION_SLICE])
+    return torch.cat(parts, dim=-1)
 
 
 class TumblerNet(nn.Module):

@@ -151,20 +151,30 @@ class TumblerRunner(OnPolicyRunner):
         policy = self.alg.get_policy()
         # a shipped file keeps the actor's network only (learn/ship.py): the run's own action std stays
         without_std = data.get("format") == FORMAT and STD_KEY not in actor_state and STD_KEY in policy.state_dict()
+        actor_state = {**actor_state, STD_KEY: policy.state_dict()[STD_KEY]} if without_std else actor_state
+        widened_actor = False
         try:
-            policy.load_state_dict({**actor_state, STD_KEY: policy.state_dict()[STD_KEY]} if without_std
-                                   else actor_state, strict=True)
+            policy.load_state_dict(actor_state, strict=True)
         except RuntimeError as exc:
-            raise CheckpointError(f"{path}: actor does not fit this run's actor: {str(exc).splitlines()[0]}") from None
+            # an estimator without this run's extra output (the floor friction): it starts at zero weight
+            padded = _zero_padded(actor_state, policy.state_dict())
+            if padded is None:
+                raise CheckpointError(f"{path}: actor does not fit this run's actor: {str(exc).splitlines()[0]}") from None
+            policy.load_state_dict(padded, strict=True)
+            widened_actor = True
+        loaded = "actor" + (" (without its action std)" if without_std else "")
+        loaded += " (new estimator output and actor input start at zero weight)" if widened_actor else ""
         if critic_state is None:
-            return "actor" + (" (without its action std)" if without_std else "")
+            return loaded
         try:
             self.alg.critic.load_state_dict(critic_state, strict=True)
         except RuntimeError:
-            if not self._load_widened_critic(critic_state):
-                return "actor (critic shapes differ; fresh critic)"
-            return "actor and critic (new privileged inputs start at zero weight)"
-        return "actor and critic"
+            padded = _zero_padded(critic_state, self.alg.critic.state_dict())
+            if padded is None:
+                return f"{loaded} (critic shapes differ; fresh critic)"
+            self.alg.critic.load_state_dict(padded, strict=True)
+            return f"{loaded} and critic (new privileged inputs start at zero weight)"
+        return f"{loaded} and critic"
 
     def average_with(self, paths, share: float | None = None) -> str:
         """A weight soup (Wortsman et al. 2022, "Model soups"): actor and critic become the mean of
@@ -201,25 +211,6 @@ class TumblerRunner(OnPolicyRunner):
             done += f" (the critic kept: {', '.join(Path(p).name for p in critic_from)} has one that does not fit)"
         return done
 
-    def _load_widened_critic(self, state: dict) -> bool:
-        """A critic trained on fewer privileged inputs (appended last): copy its weights and give
-        the new input columns zero weight, so the value function starts where it was."""
-        own = self.alg.critic.state_dict()
-        if set(own) != set(state):
-            return False
-        first = next(k for k, v in own.items() if k.endswith("weight") and v.dim() == 2)
-        for key, value in state.items():
-            if key == first:
-                if value.shape[0] != own[key].shape[0] or value.shape[1] > own[key].shape[1]:
-                    return False
-            elif value.shape != own[key].shape:
-                return False
-        widened = {k: v.clone() for k, v in state.items()}
-        widened[first] = torch.zeros_like(own[first])
-        widened[first][:, :state[first].shape[1]] = state[first]
-        self.alg.critic.load_state_dict(widened, strict=True)
-        return True
-
     def set_action_std(self, std: float) -> float:
         """Overwrite the Gaussian's std parameter (scalar parameterisation, config.py)."""
         distribution = self.alg.get_policy().distribution
@@ -231,3 +222,20 @@ class TumblerRunner(OnPolicyRunner):
         meta = {**self.run_meta, "iterations": self.logger.iterations_done, "samples": self.logger.samples_done,
                 "wall_s": self.logger.wall_done_s, **(extra_meta or {})}
         return save_policy(path, self.alg.get_policy().state_dict(), meta)
+
+
+def _zero_padded(state: dict, own: dict) -> dict | None:
+    """state grown to own's shapes with zeros, or None where a tensor would have to shrink.  New
+    inputs (privileged ones, an extra estimate) appended last then carry zero weight and new
+    outputs give zero, so the network computes what it did."""
+    if set(state) != set(own):
+        return None
+    padded = {}
+    for key, value in state.items():
+        target = own[key]
+        if value.dim() != target.dim() or any(a > b for a, b in zip(value.shape, target.shape)):
+            return None
+        grown = torch.zeros_like(target)
+        grown[tuple(slice(0, n) for n in value.shape)] = value
+        padded[key] = grown
+    return padded

@@ -34,7 +34,8 @@ RUN_FILE = "run.json"
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
                   "shin_clearance", "swing_height", "fall_penalty", "episode_s", "randomization",
                   "push_interval_range", "curriculum_init_level", "curriculum_keep_after", "tile_weights",
-                  "command_range", "uneven_cm", "still_start", "tracking_sigma", "uneven_tracking")
+                  "command_range", "uneven_cm", "still_start", "tracking_sigma", "uneven_tracking",
+                  "estimate_friction")
 HANDOVER_BANK = "handover_bank.npz"   # in the run dir: recorded once, reused on resume
 HANDOVER_AGENTS = 256                 # agents per recorded policy (docs/decisions.md, "Handover bank size")
 # Settings that define a run; a resumed run keeps them (the iteration target may be raised).
@@ -214,7 +215,8 @@ def make_env(settings: dict, seed: int):
                        curriculum_keep_after=settings.get("curriculum_keep_after"),
                        tile_weights=tuple(settings["tile_weights"]) if settings.get("tile_weights") else None,
                        command_range=tuple(map(tuple, settings["command_range"])) if settings.get("command_range") else None,
-                       uneven_cm=tuple(settings["uneven_cm"]) if settings.get("uneven_cm") else None)
+                       uneven_cm=tuple(settings["uneven_cm"]) if settings.get("uneven_cm") else None,
+                       estimate_friction=bool(settings.get("estimate_friction")))
     try:
         return TumblerEnv(config)
     except ValueError as exc:   # the env validates its config (terrain names, ...)

@@ -8,7 +8,8 @@ Observation groups returned to rsl-rl (fresh tensors every step):
   policy           o_t (45), with training noise
   history          the last 4 frames of o_t (180), oldest first: the estimator's input
   critic           clean o_t (45) + privileged state (see PRIVILEGED_DIM)
-  estimator_target true body velocity (3, m/s, base frame) + true CoM-CoP vector (3, m, base frame)
+  estimator_target true body velocity (3, m/s, base frame) + true CoM-CoP vector (3, m, base frame),
+                   + the floor friction (1) with EnvConfig.estimate_friction
 """
 from __future__ import annotations
 
@@ -90,6 +91,7 @@ class EnvConfig:
     curriculum_init_level: int = 3         # mixed terrain: envs start on levels 0..this
     curriculum_keep_after: float | None = None  # mixed terrain: a fall after this share of the episode keeps the level
     floor_friction: float | None = None    # every env's floor friction, in place of the drawn or nominal one
+    estimate_friction: bool = False        # the estimator also learns the floor friction (a 7th target)
     tile_weights: tuple | None = None      # mixed terrain: envs per tile type, in MIXED.types order;
                                            # None: sim/curriculum.py TILE_WEIGHTS
     uneven_cm: tuple | None = None         # mixed terrain: uneven amplitude (cm) at the lowest and the
@@ -232,7 +234,7 @@ class TumblerEnv:
         self.start_history = np.zeros((n, ob.HISTORY_DIM - ob.OBS_DIM), dtype=np.float32)  # a banked start's older frames
         self.carry_history = np.zeros(n, dtype=bool)  # rows whose fresh history begins with start_history
         self.privileged = np.zeros((n, PRIVILEGED_DIM), dtype=np.float32)
-        self.estimator_target = np.zeros((n, ob.ESTIMATE_DIM), dtype=np.float32)
+        self.estimator_target = np.zeros((n, ob.ESTIMATE_DIMS[cfg.estimate_friction]), dtype=np.float32)
         self.unstable_resets = 0
         self.starts = StartStates(self)
         self.episode_sums: dict = {}
@@ -475,7 +477,9 @@ class TumblerEnv:
                 older[:, :, ob.COMMAND_SLOT] = self.obs[carried, None, ob.COMMAND_SLOT]
                 self.history[carried, :-ob.OBS_DIM] = older.reshape(len(older), -1)
         self.estimator_target[:, :3] = q["v_local"]
-        self.estimator_target[:, 3:] = q["c_base"]
+        self.estimator_target[:, 3:6] = q["c_base"]
+        if self.config.estimate_friction:
+            self.estimator_target[:, ob.FRICTION_INDEX] = self.dr.friction
         p = self.privileged
         p[:, 0:3] = q["v_local"] * 2.0
         p[:, 3:6] = q["c_base"] * 4.0

@@ -13,6 +13,9 @@ OBS_DIM = 45
 HISTORY_LEN = 4            # estimator input: the last 4 observation frames (authors' choice)
 HISTORY_DIM = OBS_DIM * HISTORY_LEN
 ESTIMATE_DIM = 6           # body velocity (3, m/s, base frame) + CoM-CoP vector (3, m, base frame)
+# An estimator may also guess the floor's friction coefficient, as a 7th output (EnvConfig.estimate_friction)
+FRICTION_INDEX = ESTIMATE_DIM
+ESTIMATE_DIMS = (ESTIMATE_DIM, ESTIMATE_DIM + 1)
 ANG_VEL_SCALE = 0.25
 DOF_VEL_SCALE = 0.05
 COMMAND_SCALE = np.array([2.0, 2.0, 0.25])

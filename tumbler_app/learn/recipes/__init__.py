@@ -41,6 +41,7 @@ class EnvStage:
     tile_weights: tuple | None = None
     command_range: tuple | None = None
     uneven_cm: tuple | None = None
+    estimate_friction: bool | None = None
 
 
 @dataclass(frozen=True)

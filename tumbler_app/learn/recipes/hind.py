@@ -289,11 +289,18 @@ FOOTING = Stage("footing", 1000, init=SLIP.init, env=replace(SOFT.env, randomiza
 # stopped at 158 (docs/decisions.md, "The slip and footing stages").
 FOOTBUMPY = Stage("footbumpy", 1000, init="checkpoints/train/hind-robust-footing/model_33.pt",
                   env=replace(BUMPY.env, randomization="wide-footing"), ppo=SETTLE.ppo)
+# In every hind file so far the slippery floor and the bumps pulled against each other, and the actor
+# could not tell a slippery floor from a bumpy one: only the critic sees the friction.  The feel
+# stage gives the estimator a 7th output, the floor friction, learnt from the history like the
+# others and read by the actor (networks.actor_input), from the softsoup's weights with the new
+# output and input at zero weight, on the settle stage's ground with wide-footing.  In progress.
+FEEL = Stage("feel", 1000, init=SLIP.init,
+             env=replace(SETTLE.env, randomization="wide-footing", estimate_friction=True), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING, FOOTBUMPY)
+               SLIP, FOOTING, FOOTBUMPY, FEEL)
 
 
 def default_config() -> Recipe:
