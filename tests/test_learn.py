@@ -381,6 +381,14 @@ def test_a_friction_estimate_starts_from_a_paper_estimator_unchanged(tmp_path):
     assert "estimator_friction" in logged["losses"]
     shipped = ckpt.load_policy(tmp_path / "friction" / "model_3.pt")     # and it deploys with 7 outputs
     assert shipped(obs["policy"].numpy(), obs["history"].numpy())[1].shape == (16, 7)
+    # a critic with fewer privileged inputs widens the same way: the same values
+    older = TumblerRunner(StandInEnv(16, critic_dim=CRITIC_DIM - 2), train_config(), tmp_path / "older", meta, 1)
+    older.logger.iterations_done = 1
+    widened = TumblerRunner(StandInEnv(16, estimate_dim=7), train_config(), tmp_path / "widened", meta, 1)
+    assert widened.init_from(older.save_checkpoint()).endswith("and critic (new privileged inputs start at zero weight)")
+    with torch.no_grad():
+        fewer = TensorDict({"critic": obs["critic"][:, :-2]}, batch_size=[16])
+        assert torch.allclose(widened.alg.critic(obs), older.alg.critic(fewer))
 
 
 def test_a_soup_stage_averages_its_checkpoints_once(tmp_path, capsys):
