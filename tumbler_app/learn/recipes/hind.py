@@ -5,7 +5,8 @@ bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, 
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
 hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, footing, footbumpy, from the kept resume state of the flat-ground hind policy
+slip, footing, footbumpy, feel (the estimator also guessing the floor friction), careful, from
+the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
 from __future__ import annotations
@@ -293,14 +294,22 @@ FOOTBUMPY = Stage("footbumpy", 1000, init="checkpoints/train/hind-robust-footing
 # could not tell a slippery floor from a bumpy one: only the critic sees the friction.  The feel
 # stage gives the estimator a 7th output, the floor friction, learnt from the history like the
 # others and read by the actor (networks.actor_input), from the softsoup's weights with the new
-# output and input at zero weight, on the settle stage's ground with wide-footing.  In progress.
+# output and input at zero weight, on the settle stage's ground with wide-footing.  Not shipped: the
+# friction guess stayed at the floors' mean (proprioception over 4 frames hardly shows the floor
+# before a foot slips), and the walk sped up on the bumps as in footing; its resume state,
+# checkpoints/train/hind-robust-feel, stopped at 107 (docs/decisions.md, "The feel stage").
 FEEL = Stage("feel", 1000, init=SLIP.init,
              env=replace(SETTLE.env, randomization="wide-footing", estimate_friction=True), ppo=SETTLE.ppo)
+# Every stage that sped up on the bumps trained the full tracking weight there, and footbumpy began
+# from a save already fast.  The careful stage is the bumpy stage (a quarter of the weight on the
+# uneven tiles) on wide-footing from the softsoup's weights, which walk the bumps slowly.  In progress.
+CAREFUL = Stage("careful", 1000, init=SLIP.init, env=replace(BUMPY.env, randomization="wide-footing"),
+                ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING, FOOTBUMPY, FEEL)
+               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL)
 
 
 def default_config() -> Recipe:
