@@ -50,6 +50,19 @@ def test_a_policy_that_fails_resets_the_robot_and_the_simulation_runs_on(how, te
     assert np.isfinite(sim.controller.prev_action).all()
 
 
+@pytest.mark.parametrize("estimates, fault", [(7, False), (5, True)])
+def test_an_estimator_may_add_the_floor_friction_but_no_other_shape(estimates, fault):
+    """Six estimates, or seven with the floor friction, are a policy's answer; five are a fault."""
+    def policy(obs, history):
+        return hold_pose_policy(obs, history)[0], np.zeros((1, estimates), np.float32)
+    sim = LiveSimulation({"hind": policy, "quad": hold_pose_policy}, "hind", "plane")
+    events = []
+    for _ in range(30):
+        events += sim.step([0, 0, 0]).events
+    faults = [e.text for e in events if e.kind == "policy"]
+    assert (len(faults) == 1 and "returned shapes" in faults[0]) if fault else not faults
+
+
 def test_a_policy_that_keeps_failing_is_reported_once_and_the_robot_holds_its_pose():
     sim = LiveSimulation({"hind": FailingPolicy("raise", bad=range(5, 10_000)), "quad": hold_pose_policy},
                          "hind", "plane")

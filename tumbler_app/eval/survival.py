@@ -15,6 +15,7 @@ import torch
 
 from ..sim.env import CONTROL_DT
 from ..sim.modes import VIA_QUAD_S
+from ..sim.observations import ESTIMATE_DIM
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
 BARS = {"hind": 0.95, "front": 0.90, "quad": 0.99}
@@ -156,7 +157,8 @@ def recovery_with_quad(policy, quad_policy, mode: str, agents: int = 100, seed: 
         if handover.helping.any():
             quad_actions, quad_estimate = quad(obs, history)
             actions = np.where(handover.helping[:, None], quad_actions, actions)
-            estimate = np.where(handover.helping[:, None], quad_estimate, estimate)
+            # the paper's six estimates: one of the two may also guess the floor friction
+            estimate = np.where(handover.helping[:, None], quad_estimate[:, :ESTIMATE_DIM], estimate[:, :ESTIMATE_DIM])
         run.estimate = np.asarray(estimate)
         run.obs, _, _, _ = env.step(torch.as_tensor(np.asarray(actions), dtype=torch.float32))
         q = env.measure()
