@@ -12,7 +12,7 @@ def inputs(b=2, **kw):
                 base_height=np.full(b, 0.55), target_height=0.55, feet_force=np.zeros((b, 4)),
                 feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
                 air_time=np.zeros((b, 4)), swing_peak=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
-                collisions=np.zeros(b), shin_clearance=np.full((b, 4), 0.1), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
+                collisions=np.zeros(b), shin_clearance=np.full((b, 4), 0.1), friction_ratio=np.zeros((b, 4)), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
                 gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b), fell=np.zeros(b, bool))
     base.update(kw)
     return R.RewardInputs(**base)

@@ -319,6 +319,31 @@ def test_the_friction_estimate_target_is_each_robots_floor_friction():
     assert plain.get_observations()["estimator_target"].shape == (4, 6)
 
 
+def test_the_feet_cone_sensors_read_the_slope_and_the_friction_demand_pays_above_its_margin():
+    """Standing still on four legs under gravity tilted by 12 degrees (a 12-degree slope), the
+    feet's strongest contacts hold the robot's weight: m g cos(12 deg) normal and m g sin(12 deg)
+    tangential in all; the friction-demand penalty counts what each loaded foot leans past the
+    margin."""
+    tilt = np.radians(12.0)
+    env = TumblerEnv(EnvConfig(mode="quad", num_envs=4, threads=1, seed=0, randomize=False, noise=False,
+                               pushes=False, reset_shares=(1.0, 0.0, 0.0), friction_demand=1.0))
+    for m in env.physics.models:
+        m.opt.gravity[:] = 9.81 * np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+    for _ in range(150):
+        env.step(torch.zeros(4, 12))
+    cone = env.physics.sensordata[:, env.layout["feet_cone"]].reshape(4, 4, 3)
+    weight = env.model.body_mass.sum() * 9.81
+    np.testing.assert_allclose(cone[:, :, 0].sum(axis=1), weight * np.cos(tilt), rtol=0.03)   # normal first
+    tangential = cone[:, :, 1:].sum(axis=1)                 # one plane: the feet share their contact frame
+    np.testing.assert_allclose(np.linalg.norm(tangential, axis=1), weight * np.sin(tilt), rtol=0.03)
+    from tumbler_app import rewards
+    loaded = cone[:, :, 0] > rewards.LOADED_FOOT_N
+    ratio = np.where(loaded, np.hypot(cone[:, :, 1], cone[:, :, 2]) / cone[:, :, 0], 0.0)
+    s = env._reward_inputs(env.measure(), np.zeros(4, bool))
+    np.testing.assert_allclose(s.friction_ratio, ratio, rtol=1e-9)
+    np.testing.assert_allclose(rewards.friction_demand(s), np.clip(ratio - rewards.FRICTION_MARGIN, 0, None).sum(axis=1))
+
+
 def test_joint_damping_slows_a_swinging_leg():
     """The randomised damping is real physics: the same kick to a hanging calf swings less."""
     speeds = []

@@ -23,6 +23,11 @@ SHIN_CLEARANCE_M = 0.03
 # a stance foot's swing should lift its centre this high above the ground beneath (MuJoCo
 # Playground's Go1 joystick, `max_foot_height`); the foot sphere's radius is 2.3 cm
 SWING_HEIGHT_M = 0.10
+# a loaded foot may lean its force this far from the contact normal (tangential / normal) for free:
+# below the robustness suite's slippery floor (0.25), so a gait inside it does not slip there
+FRICTION_MARGIN = 0.15
+# a foot carries weight above this normal force (N); a grazing touch's ratio is noise
+LOADED_FOOT_N = 10.0
 
 
 @dataclass
@@ -47,6 +52,7 @@ class RewardInputs:
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
     shin_clearance: np.ndarray | None  # (B, 4) least height of each calf capsule above the ground (m)
+    friction_ratio: np.ndarray | None  # (B, 4) |tangential| / normal force of each loaded foot, 0 unloaded
     theta: np.ndarray          # (B,) VHIP angle (eq. 10)
     pendulum_length: np.ndarray  # (B,) |CoM - CoP|
     handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)
@@ -83,6 +89,13 @@ def shin_clearance(s):
     beside a planted foot, so it pays to keep its shins high (docs/decisions.md, "Shin clearance")."""
     near = np.clip(1.0 - s.shin_clearance / SHIN_CLEARANCE_M, 0.0, 1.0)
     return (near ** 2).sum(axis=1)
+
+
+def friction_demand(s):
+    """Hinge on each loaded foot's tangential-to-normal force ratio above FRICTION_MARGIN: two legs
+    can hold the same weight without pushing apart, and a push that needs friction of 0.3 slips
+    on a floor of 0.25, which a blind robot cannot see (docs/decisions.md, "Friction demand")."""
+    return np.clip(s.friction_ratio - FRICTION_MARGIN, 0.0, None).sum(axis=1)
 
 
 # r3: smoothness -----------------------------------------------------------------------------
@@ -199,13 +212,13 @@ def termination(s):
 SHAPING = ("righting", "termination")
 
 TERMS = {f.__name__: f for f in (
-    tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, lin_vel_up, ang_vel_tilt, action_rate,
-    joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, base_height, standing_tall,
-    single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting, termination)}
+    tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, friction_demand, lin_vel_up, ang_vel_tilt,
+    action_rate, joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, base_height,
+    standing_tall, single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting, termination)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
-    "r2": ("collision", "shin_clearance"),
+    "r2": ("collision", "shin_clearance", "friction_demand"),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
     "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "base_height", "standing_tall",
            "single_support", "righting", "termination"),
@@ -238,13 +251,13 @@ SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 
 def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, shin_weight: float = 0.0,
-               swing_weight: float = 0.0, fall_weight: float = 0.0) -> dict:
+               swing_weight: float = 0.0, fall_weight: float = 0.0, friction_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping and the shin-clearance, swing-height and fall penalties added at their
-    weights (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
+    righting shaping and the shin-clearance, swing-height, fall and friction-demand penalties added
+    at their weights (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
     table = dict(SCALES[mode])
     for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight),
-                         ("swing height", swing_weight), ("fall", fall_weight)):
+                         ("swing height", swing_weight), ("fall", fall_weight), ("friction demand", friction_weight)):
         if weight < 0:
             raise ValueError(f"{name} weight must be >= 0, got {weight}")
     if righting_weight > 0:
@@ -255,6 +268,8 @@ def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, 
         table["swing_height"] = -swing_weight
     if fall_weight > 0:
         table["termination"] = -fall_weight
+    if friction_weight > 0:
+        table["friction_demand"] = -friction_weight
     if ablation in ("no-r3", "no-r5"):
         for term in GROUPS[ablation[3:]]:
             table.pop(term, None)

@@ -39,6 +39,14 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
         s.intprm[0] = 1   # data = found
         s.intprm[1] = 0   # reduce = none
         s.intprm[2] = 1   # num = 1 slot
+    # Each foot's strongest contact force in its contact frame (normal, two tangents): how much of
+    # the friction cone a step uses.
+    for foot in names.FEET:
+        s = add(name=f"{foot}_cone", type=S.mjSENS_CONTACT, objtype=O.mjOBJ_GEOM, objname=foot,
+                reftype=O.mjOBJ_UNKNOWN)
+        s.intprm[0] = 2   # data = force
+        s.intprm[1] = 2   # reduce = maxforce
+        s.intprm[2] = 1   # num = 1 slot
     # Knee positions (calf body origins): with the feet they place each shin over the ground.
     for calf in names.CALVES:
         add(name=f"{calf}_knee", type=S.mjSENS_FRAMEPOS, objtype=O.mjOBJ_XBODY, objname=calf)
@@ -65,6 +73,8 @@ class SensorLayout:
         out["feet_force"] = slice(forces[0].start, forces[-1].stop)
         bodies = [out[f"{b}_ground"] for b in names.CONTACT_BODIES]
         out["ground_contacts"] = slice(bodies[0].start, bodies[-1].stop)
+        cones = [out[f"{f}_cone"] for f in names.FEET]
+        out["feet_cone"] = slice(cones[0].start, cones[-1].stop)
         knees = [out[f"{c}_knee"] for c in names.CALVES]
         out["knees_pos"] = slice(knees[0].start, knees[-1].stop)
         return cls(out)

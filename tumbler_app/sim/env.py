@@ -20,7 +20,7 @@ import torch
 from tensordict import TensorDict
 
 from .. import balance
-from ..rewards import RewardInputs, roll_potential, scales_for, total_reward
+from ..rewards import LOADED_FOOT_N, RewardInputs, roll_potential, scales_for, total_reward
 from ..robot import GroundHeight, RobotIndex, SensorLayout, build_model, names, parse_terrain
 from ..robot.terrain import MIXED
 from . import observations as ob
@@ -83,6 +83,7 @@ class EnvConfig:
     shin_clearance: float = 0.0            # weight of the shin-clearance penalty (rewards.shin_clearance); 0: off
     swing_height: float = 0.0              # weight of the swing-height penalty (rewards.swing_height); 0: off
     fall_penalty: float = 0.0              # paid on the step an episode ends in a fall (rewards.termination); 0: off
+    friction_demand: float = 0.0           # weight of the friction-demand penalty (rewards.friction_demand); 0: off
     still_start: float = 0.0               # share of episodes told to stand still for STILL_START_S first, as
                                            # the suites and the app rear up before any command
     tracking_sigma: float | None = None    # width of the linear tracking reward; None: the mode's (rewards.TRACKING_SIGMA)
@@ -201,7 +202,8 @@ class TumblerEnv:
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         if cfg.floor_friction is not None and ranges is None:
             self.dr.fix_floor_friction(cfg.floor_friction)
-        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height, cfg.fall_penalty)
+        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height, cfg.fall_penalty,
+                                 cfg.friction_demand)
         if cfg.uneven_tracking is not None:    # an env keeps its tile type for the run, so its weight is fixed
             on_uneven = self.curriculum.kind == self.curriculum.layout.types.index("uneven")
             self.scales["tracking_lin_vel"] = self.scales["tracking_lin_vel"] * np.where(on_uneven, cfg.uneven_tracking, 1.0)
@@ -446,6 +448,11 @@ class TumblerEnv:
             np.maximum(self.swing_peak, q["feet_height"], out=self.swing_peak)
             self.swing_peak[contact] = 0.0
         self.last_contact = contact
+        ratio = None
+        if "friction_demand" in self.scales:   # read from the sensors only where a reward reads it
+            cone = self.physics.sensordata[:, self.layout["feet_cone"]].reshape(-1, 4, 3)
+            loaded = cone[:, :, 0] > LOADED_FOOT_N
+            ratio = np.where(loaded, np.hypot(cone[:, :, 1], cone[:, :, 2]) / np.maximum(cone[:, :, 0], LOADED_FOOT_N), 0.0)
         return RewardInputs(
             mode=self.mode.name, command=self.commands, vel_heading=q["v_heading"], yaw_rate=q["w_world"][:, 2],
             vel_up=(q["v_world"] * q["up_world"]).sum(axis=1), ang_vel_tilt=q["w_world"][:, :2],
@@ -453,6 +460,7 @@ class TumblerEnv:
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
             swing_peak=peak, lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
+            friction_ratio=ratio,
             theta=q["theta"], pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
             prev_roll_potential=self.roll_potential, fell=fell, tracking_sigma=self.config.tracking_sigma)
 

@@ -32,6 +32,7 @@ class EnvStage:
     shin_clearance: float | None = None
     swing_height: float | None = None
     fall_penalty: float | None = None
+    friction_demand: float | None = None
     still_start: float | None = None
     tracking_sigma: float | None = None
     uneven_tracking: float | None = None

@@ -5,7 +5,7 @@ bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, 
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
 hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, footing, footbumpy, feel (the estimator also guessing the floor friction), careful, from
+slip, footing, footbumpy, feel (the estimator also guessing the floor friction), careful, cone, from
 the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
@@ -305,11 +305,16 @@ FEEL = Stage("feel", 1000, init=SLIP.init,
 # uneven tiles) on wide-footing from the softsoup's weights, which walk the bumps slowly.  In progress.
 CAREFUL = Stage("careful", 1000, init=SLIP.init, env=replace(BUMPY.env, randomization="wide-footing"),
                 ppo=SETTLE.ppo)
+# Every stage trained on slippery floors traded the bumps away, and the softsoup's loaded feet lean
+# their force past 0.25 of the normal in a fifth of their steps on the nominal floor, where a floor
+# of 0.25 lets them slip.  The cone stage is the settle stage with the friction-demand penalty
+# (rewards.friction_demand) on the settle stage's own floors, from the softsoup's weights.  In progress.
+CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_demand=2.0), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL)
+               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE)
 
 
 def default_config() -> Recipe:
