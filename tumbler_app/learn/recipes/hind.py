@@ -302,7 +302,9 @@ FEEL = Stage("feel", 1000, init=SLIP.init,
              env=replace(SETTLE.env, randomization="wide-footing", estimate_friction=True), ppo=SETTLE.ppo)
 # Every stage that sped up on the bumps trained the full tracking weight there, and footbumpy began
 # from a save already fast.  The careful stage is the bumpy stage (a quarter of the weight on the
-# uneven tiles) on wide-footing from the softsoup's weights, which walk the bumps slowly.  In progress.
+# uneven tiles) on wide-footing from the softsoup's weights, which walk the bumps slowly.  Not
+# shipped: the slippery floor fell within 30 iterations; its resume state,
+# checkpoints/train/hind-robust-careful, stopped at 68 (docs/decisions.md, "The careful stage").
 CAREFUL = Stage("careful", 1000, init=SLIP.init, env=replace(BUMPY.env, randomization="wide-footing"),
                 ppo=SETTLE.ppo)
 # Every stage trained on slippery floors traded the bumps away, and the softsoup's loaded feet lean
