@@ -163,6 +163,9 @@ TERM_CASES = [
     # (1 - c / 3 cm)^2 per shin below 3 cm: touching (c <= 0) is 1, a third of the way 4/9
     ("shin_clearance", dict(shin_clearance=np.array([[0.1, 0.1, 0.0, 0.02], [-0.01, 0.03, 0.05, 0.1]])),
      [1.0 + 1.0 / 9.0, 1.0]),
+    # what each loaded foot leans past 0.15 of its normal force: 0.25 -> 0.1, 0.15 and below -> 0
+    ("friction_demand", dict(friction_ratio=np.array([[0.25, 0.1, 0.0, 0.65], [0.15, 0.0, 0.0, 0.0]])),
+     [0.1 + 0.5, 0.0]),
     ("vhip_angle", dict(theta=np.array([0.3, -0.2])), [0.09, 0.04]),
     # sin^2(theta) / max(L, 0.05)^2
     ("vhip_acceleration", dict(theta=np.array([np.pi / 6, np.pi / 2]), pendulum_length=np.array([0.5, 0.01])),
