@@ -323,7 +323,7 @@ def test_the_feet_cone_sensors_read_the_slope_and_the_friction_demand_pays_above
     """Standing still on four legs under gravity tilted by 12 degrees (a 12-degree slope), the
     feet's strongest contacts hold the robot's weight: m g cos(12 deg) normal and m g sin(12 deg)
     tangential in all; the friction-demand penalty counts what each loaded foot leans past the
-    margin."""
+    margin, in the stance only."""
     tilt = np.radians(12.0)
     env = TumblerEnv(EnvConfig(mode="quad", num_envs=4, threads=1, seed=0, randomize=False, noise=False,
                                pushes=False, reset_shares=(1.0, 0.0, 0.0), friction_demand=1.0))
@@ -342,6 +342,8 @@ def test_the_feet_cone_sensors_read_the_slope_and_the_friction_demand_pays_above
     s = env._reward_inputs(env.measure(), np.zeros(4, bool))
     np.testing.assert_allclose(s.friction_ratio, ratio, rtol=1e-9)
     np.testing.assert_allclose(rewards.friction_demand(s), np.clip(ratio - rewards.FRICTION_MARGIN, 0, None).sum(axis=1))
+    rearing = {**env.measure(), "up_cos": np.full(4, 0.5)}      # out of the stance it is free
+    assert not env._reward_inputs(rearing, np.zeros(4, bool)).friction_ratio.any()
 
 
 def test_joint_damping_slows_a_swinging_leg():

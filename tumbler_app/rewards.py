@@ -52,7 +52,8 @@ class RewardInputs:
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
     shin_clearance: np.ndarray | None  # (B, 4) least height of each calf capsule above the ground (m)
-    friction_ratio: np.ndarray | None  # (B, 4) |tangential| / normal force of each loaded foot, 0 unloaded
+    friction_ratio: np.ndarray | None  # (B, 4) |tangential| / normal force of each loaded foot in the
+                                       # mode's stance, else 0
     theta: np.ndarray          # (B,) VHIP angle (eq. 10)
     pendulum_length: np.ndarray  # (B,) |CoM - CoP|
     handle: np.ndarray         # (B,) cart-table handle |c_xy| (eq. 12)
@@ -92,9 +93,10 @@ def shin_clearance(s):
 
 
 def friction_demand(s):
-    """Hinge on each loaded foot's tangential-to-normal force ratio above FRICTION_MARGIN: two legs
-    can hold the same weight without pushing apart, and a push that needs friction of 0.3 slips
-    on a floor of 0.25, which a blind robot cannot see (docs/decisions.md, "Friction demand")."""
+    """Hinge on each loaded foot's tangential-to-normal force ratio above FRICTION_MARGIN, standing
+    in the mode's stance: two legs can hold the same weight without pushing apart, and a push that
+    needs friction of 0.3 slips on a floor of 0.25, which a blind robot cannot see
+    (docs/decisions.md, "The cone stage")."""
     return np.clip(s.friction_ratio - FRICTION_MARGIN, 0.0, None).sum(axis=1)
 
 

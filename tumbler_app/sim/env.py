@@ -451,7 +451,8 @@ class TumblerEnv:
         ratio = None
         if "friction_demand" in self.scales:   # read from the sensors only where a reward reads it
             cone = self.physics.sensordata[:, self.layout["feet_cone"]].reshape(-1, 4, 3)
-            loaded = cone[:, :, 0] > LOADED_FOOT_N
+            # in the mode's stance only: rearing up or getting up has to push
+            loaded = (cone[:, :, 0] > LOADED_FOOT_N) & (q["up_cos"] > STAND_COS)[:, None]
             ratio = np.where(loaded, np.hypot(cone[:, :, 1], cone[:, :, 2]) / np.maximum(cone[:, :, 0], LOADED_FOOT_N), 0.0)
         return RewardInputs(
             mode=self.mode.name, command=self.commands, vel_heading=q["v_heading"], yaw_rate=q["w_world"][:, 2],

@@ -310,8 +310,10 @@ CAREFUL = Stage("careful", 1000, init=SLIP.init, env=replace(BUMPY.env, randomiz
 # Every stage trained on slippery floors traded the bumps away, and the softsoup's loaded feet lean
 # their force past 0.25 of the normal in a fifth of their steps on the nominal floor, where a floor
 # of 0.25 lets them slip.  The cone stage is the settle stage with the friction-demand penalty
-# (rewards.friction_demand) on the settle stage's own floors, from the softsoup's weights.  In progress.
-CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_demand=2.0), ppo=SETTLE.ppo)
+# (rewards.friction_demand) on the settle stage's own floors, from the softsoup's weights.  At
+# weight 2 and on every step (commit 74f0c7b) the rear-up fell within 15 iterations, so the
+# penalty counts only standing in the stance, at weight 1.  In progress.
+CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_demand=1.0), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
