@@ -159,7 +159,8 @@ class TumblerRunner(OnPolicyRunner):
             # an estimator without this run's extra output (the floor friction): it starts at zero weight
             padded = _zero_padded(actor_state, policy.state_dict())
             if padded is None:
-                raise CheckpointError(f"{path}: actor does not fit this run's actor: {str(exc).splitlines()[0]}") from None
+                first = str(exc).splitlines()[0]
+                raise CheckpointError(f"{path}: actor does not fit this run's actor: {first}") from None
             policy.load_state_dict(padded, strict=True)
             widened_actor = True
         loaded = "actor" + (" (without its action std)" if without_std else "")

@@ -202,8 +202,8 @@ class TumblerEnv:
         self.dr = DomainRandomization(self.model, self.physics.models, self.rng, ranges, self.index.actuator_ids)
         if cfg.floor_friction is not None and ranges is None:
             self.dr.fix_floor_friction(cfg.floor_friction)
-        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height, cfg.fall_penalty,
-                                 cfg.friction_demand)
+        self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height,
+                                 cfg.fall_penalty, cfg.friction_demand)
         if cfg.uneven_tracking is not None:    # an env keeps its tile type for the run, so its weight is fixed
             on_uneven = self.curriculum.kind == self.curriculum.layout.types.index("uneven")
             self.scales["tracking_lin_vel"] = self.scales["tracking_lin_vel"] * np.where(on_uneven, cfg.uneven_tracking, 1.0)
@@ -453,7 +453,8 @@ class TumblerEnv:
             cone = self.physics.sensordata[:, self.layout["feet_cone"]].reshape(-1, 4, 3)
             # in the mode's stance only: rearing up or getting up has to push
             loaded = (cone[:, :, 0] > LOADED_FOOT_N) & (q["up_cos"] > STAND_COS)[:, None]
-            ratio = np.where(loaded, np.hypot(cone[:, :, 1], cone[:, :, 2]) / np.maximum(cone[:, :, 0], LOADED_FOOT_N), 0.0)
+            tangential = np.hypot(cone[:, :, 1], cone[:, :, 2])
+            ratio = np.where(loaded, tangential / np.maximum(cone[:, :, 0], LOADED_FOOT_N), 0.0)
         return RewardInputs(
             mode=self.mode.name, command=self.commands, vel_heading=q["v_heading"], yaw_rate=q["w_world"][:, 2],
             vel_up=(q["v_world"] * q["up_world"]).sum(axis=1), ang_vel_tilt=q["w_world"][:, :2],
