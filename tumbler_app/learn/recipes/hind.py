@@ -312,7 +312,9 @@ CAREFUL = Stage("careful", 1000, init=SLIP.init, env=replace(BUMPY.env, randomiz
 # of 0.25 lets them slip.  The cone stage is the settle stage with the friction-demand penalty
 # (rewards.friction_demand) on the settle stage's own floors, from the softsoup's weights.  At
 # weight 2 and on every step (commit 74f0c7b) the rear-up fell within 15 iterations, so the
-# penalty counts only standing in the stance, at weight 1.  In progress.
+# penalty counts only standing in the stance, at weight 1.  Not shipped: the falls just after the
+# rear-up rose and the slippery floor fell all the same; its resume state,
+# checkpoints/train/hind-robust-cone, stopped at 65 (docs/decisions.md, "The cone stage").
 CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_demand=1.0), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
