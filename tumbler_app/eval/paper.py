@@ -8,6 +8,7 @@ import numpy as np
 from ..robot.names import CONTACT_BODIES
 from ..sim.env import CONTROL_DT, STILL_START_S
 from ..sim.modes import get_mode, heading_yaw
+from ..sim.observations import ESTIMATE_DIM, FRICTION_INDEX
 from ..sim.rollout import PostureTracker, Runner, eval_env, random_kick
 
 PAPER_TERRAINS = ("plane", "slope20", "uneven4", "uneven8", "rough4", "rough8")
@@ -169,10 +170,10 @@ def estimator_suite(policy, mode: str, agents: int = 32, seconds: float = 10.0, 
     friction = env.dr.friction.copy()
     env.close()
     e, y = np.array(est), np.array(true)           # (T, agents, 6 or 7), (T, agents, 6)
-    rmse = np.sqrt(((e[..., :6] - y) ** 2).mean(axis=(0, 1)))
+    rmse = np.sqrt(((e[..., :ESTIMATE_DIM] - y) ** 2).mean(axis=(0, 1)))
     out = {"suite": "estimator", "mode": mode, "agents": agents, "seconds": seconds,
            "velocity_rmse": rmse[:3].tolist(), "com_cop_rmse": rmse[3:].tolist(),
-           "trace_estimate": e[:, 0, :6].tolist(), "trace_true": y[:, 0].tolist()}
-    if e.shape[-1] > 6:     # an estimator that guesses the floor friction, against each agent's drawn one
-        out["friction_rmse"] = float(np.sqrt(((e[..., 6] - friction) ** 2).mean()))
+           "trace_estimate": e[:, 0, :ESTIMATE_DIM].tolist(), "trace_true": y[:, 0].tolist()}
+    if e.shape[-1] > FRICTION_INDEX:     # an estimator that guesses the floor friction, against each agent's drawn one
+        out["friction_rmse"] = float(np.sqrt(((e[..., FRICTION_INDEX] - friction) ** 2).mean()))
     return out

@@ -156,7 +156,7 @@ class TumblerRunner(OnPolicyRunner):
         try:
             policy.load_state_dict(actor_state, strict=True)
         except RuntimeError as exc:
-            # an estimator without this run's extra output (the floor friction): it starts at zero weight
+            # a narrower network (an estimator without the friction output): grown at zero weight
             padded = _zero_padded(actor_state, policy.state_dict())
             if padded is None:
                 first = str(exc).splitlines()[0]
@@ -164,7 +164,7 @@ class TumblerRunner(OnPolicyRunner):
             policy.load_state_dict(padded, strict=True)
             widened_actor = True
         loaded = "actor" + (" (without its action std)" if without_std else "")
-        loaded += " (new estimator output and actor input start at zero weight)" if widened_actor else ""
+        loaded += " (widened: new outputs and inputs start at zero weight)" if widened_actor else ""
         if critic_state is None:
             return loaded
         try:

@@ -236,7 +236,7 @@ class TumblerEnv:
         self.start_history = np.zeros((n, ob.HISTORY_DIM - ob.OBS_DIM), dtype=np.float32)  # a banked start's older frames
         self.carry_history = np.zeros(n, dtype=bool)  # rows whose fresh history begins with start_history
         self.privileged = np.zeros((n, PRIVILEGED_DIM), dtype=np.float32)
-        self.estimator_target = np.zeros((n, ob.ESTIMATE_DIMS[cfg.estimate_friction]), dtype=np.float32)
+        self.estimator_target = np.zeros((n, ob.ESTIMATE_DIM + int(cfg.estimate_friction)), dtype=np.float32)
         self.unstable_resets = 0
         self.starts = StartStates(self)
         self.episode_sums: dict = {}
