@@ -5,7 +5,7 @@ bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, 
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
 hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, footing, footbumpy, feel (the estimator also guessing the floor friction), careful, cone, from
+slip, footing, footbumpy, feel (the estimator also guessing the floor friction), careful, cone, steady, from
 the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
@@ -316,11 +316,16 @@ CAREFUL = Stage("careful", 1000, init=SLIP.init, env=replace(BUMPY.env, randomiz
 # rear-up rose and the slippery floor fell all the same; its resume state,
 # checkpoints/train/hind-robust-cone, stopped at 65 (docs/decisions.md, "The cone stage").
 CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_demand=1.0), ppo=SETTLE.ppo)
+# Footing 33 gained on the slippery floor in every cause (falls after the rear-up, after kicks,
+# walking) and the careful stage, on 10 s episodes, lost it: the steady stage is the footing stage
+# (the soft stage's 5 s episodes, three in four starts on four legs) with the bumpy stage's quarter
+# of the tracking weight on the uneven tiles, from the softsoup's weights.  In progress.
+STEADY = Stage("steady", 1000, init=SLIP.init, env=replace(FOOTING.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE)
+               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE, STEADY)
 
 
 def default_config() -> Recipe:
