@@ -39,3 +39,12 @@ def test_two_clients_for_two_minutes(tmp_path, untrained_checkpoints):
 def test_bad_values_are_refused(argv, capsys):
     assert main(["soak", *argv]) == 2
     assert "must be positive" in capsys.readouterr().err
+
+
+def test_an_interval_held_paused_has_no_rate_and_the_slowest_rated_one_is_reported():
+    from tumbler_app.app.soak import rtf_min
+    samples = [{"rtf": None, "terrain_changed": False}, {"rtf": 0.97, "terrain_changed": True},
+               {"rtf": 0.99, "terrain_changed": False}, {"rtf": None, "terrain_changed": False}]
+    assert rtf_min(samples, terrain_changes=False) == 0.99
+    assert rtf_min(samples, terrain_changes=True) == 0.97
+    assert rtf_min(samples[:1], terrain_changes=True) is None

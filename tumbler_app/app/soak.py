@@ -235,11 +235,17 @@ def soak(clients: int, minutes: float, rerun: str, checkpoints: Path, sample_s: 
             "rss_slope_mb_per_min": round(slope_per_min(samples), 3),
             "rss_growth_mb": round(samples[-1]["rss_mb"] - samples[0]["rss_mb"], 1) if samples else 0.0,
             # steady serving; intervals with a terrain rebuild are reported on their own
-            "rtf_min": min((s["rtf"] for s in samples[1:] if not s["terrain_changed"]), default=None),
-            "rtf_min_with_terrain_changes": min((s["rtf"] for s in samples[1:]), default=None),
+            "rtf_min": rtf_min(samples, terrain_changes=False),
+            "rtf_min_with_terrain_changes": rtf_min(samples, terrain_changes=True),
             "errors": len(errors),
             "error_messages": errors[:20], "server_exceptions": len(exceptions),
             "exception_messages": exceptions[:20], "actions": actions}
+
+
+def rtf_min(samples: list[dict], terrain_changes: bool) -> float | None:
+    """The slowest rated interval; an interval a tab held paused throughout has no rate."""
+    rates = [s["rtf"] for s in samples if s["rtf"] is not None and (terrain_changes or not s["terrain_changed"])]
+    return min(rates, default=None)
 
 
 def plot(result: dict, path: Path) -> Path:
