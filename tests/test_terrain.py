@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch
 
+from tumbler_app import rewards
 from tumbler_app.robot import GroundHeight, build_model, names, parse_terrain
 from tumbler_app.robot.terrain import MIXED, ground_grid, hills, paper_uneven
 from tumbler_app.sim.curriculum import TerrainCurriculum
@@ -336,7 +337,6 @@ def test_the_feet_cone_sensors_read_the_slope_and_the_friction_demand_pays_above
     np.testing.assert_allclose(cone[:, :, 0].sum(axis=1), weight * np.cos(tilt), rtol=0.03)   # normal first
     tangential = cone[:, :, 1:].sum(axis=1)                 # one plane: the feet share their contact frame
     np.testing.assert_allclose(np.linalg.norm(tangential, axis=1), weight * np.sin(tilt), rtol=0.03)
-    from tumbler_app import rewards
     loaded = cone[:, :, 0] > rewards.LOADED_FOOT_N
     ratio = np.where(loaded, np.hypot(cone[:, :, 1], cone[:, :, 2]) / cone[:, :, 0], 0.0)
     s = env._reward_inputs(env.measure(), np.zeros(4, bool))

@@ -14,6 +14,8 @@ from .. import control
 from ..sim import observations as ob
 
 log = logging.getLogger(__name__)
+# the answers a policy may give: the paper's six estimates, or seven with the floor friction
+_ESTIMATE_SHAPES = tuple((1, d) for d in ob.ESTIMATE_DIMS)
 
 
 class BadOutput(ValueError):
@@ -30,7 +32,7 @@ class GuardedController(control.Controller):
         try:
             action, estimate = self.policy(obs, history)
             action, estimate = np.asarray(action, float), np.asarray(estimate, float)
-            if action.shape != (1, 12) or estimate.shape not in [(1, d) for d in ob.ESTIMATE_DIMS]:
+            if action.shape != (1, 12) or estimate.shape not in _ESTIMATE_SHAPES:
                 raise BadOutput(f"returned shapes {action.shape} and {estimate.shape}, "
                                  f"not (1, 12) and (1, {' or '.join(map(str, ob.ESTIMATE_DIMS))})")
             # the estimate may be NaN: a policy without an estimator (vanilla) has none to give
