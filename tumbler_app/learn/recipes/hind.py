@@ -4,8 +4,9 @@ stage on the mixed ground with wide randomisation, then the rear-up stage on the
 bumps, clearance, tiles, taller, swing, lift, long, fall, heavy, gains, settle, still, grip,
 resettle, high, plateau, broad, nudge, bumpy, flatter, half, soup (the settle and bumpy states
 averaged), rebumpy, resoup (the soup and rebumpy averaged), sturdy, ancestor (a share of
-hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged; shipped),
-slip, footing, footbumpy, feel (the estimator also guessing the floor friction), careful, cone, steady, from
+hind.pt's weights mixed in), soft and softsoup (the ancestor and soft saves averaged), slip,
+footing, footbumpy, feel (the estimator also guessing the floor friction), careful, cone, steady
+and steadysoup (the softsoup and a steady save averaged; shipped), from
 the kept resume state of the flat-ground hind policy
 (checkpoints/base/hind-flat.pt, the weights of the hind.pt shipped before the robust recipes; a
 kept copy, so shipping a new hind.pt does not change what this recipe starts from)."""
@@ -262,8 +263,8 @@ SOFT = Stage("soft", 1000, init="checkpoints/train/hind-robust-ancestor/model_0.
                          episode_s=RISE.env.episode_s), ppo=SETTLE.ppo)
 # The soft stage's best saves stood the soft servos better than the ancestor but fell more on the
 # slippery floor, and saves 9 iterations apart differed: the softsoup stage is the ancestor's
-# weights half and half with the mean of three soft saves, with no training.  hind-robust.pt is
-# this stage (docs/decisions.md, "The soft stage").
+# weights half and half with the mean of three soft saves, with no training.  hind-robust.pt was
+# this stage until the steadysoup stage (docs/decisions.md, "The soft stage").
 SOFTSOUP = Stage("softsoup", 0, init="checkpoints/train/hind-robust-ancestor/model_0.pt",
                  average=tuple(f"checkpoints/train/hind-robust-soft/model_{i}.pt" for i in (55, 73, 127)),
                  average_share=0.5, env=SETTLE.env, ppo=SETTLE.ppo)
@@ -324,11 +325,16 @@ CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_dema
 # state, checkpoints/train/hind-robust-steady, stopped at 67, with save 58 kept (docs/decisions.md,
 # "The steady stage").
 STEADY = Stage("steady", 1000, init=SLIP.init, env=replace(FOOTING.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
+# Steady's saves stand the slippery floor and the soft servos better than the softsoup and the
+# bumps a little worse: the steadysoup stage is the softsoup's weights half and half with steady
+# 110's, with no training.  hind-robust.pt is this stage (docs/decisions.md, "The steadysoup stage").
+STEADYSOUP = Stage("steadysoup", 0, init=SLIP.init, average=("checkpoints/train/hind-robust-steady/model_110.pt",),
+                   env=SETTLE.env, ppo=SETTLE.ppo)
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE, STEADY)
+               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE, STEADY, STEADYSOUP)
 
 
 def default_config() -> Recipe:
