@@ -320,10 +320,10 @@ CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_dema
 # Footing 33 gained on the slippery floor in every cause (falls after the rear-up, after kicks,
 # walking) and the careful stage, on 10 s episodes, lost it: the steady stage is the footing stage
 # (the soft stage's 5 s episodes, three in four starts on four legs) with the bumpy stage's quarter
-# of the tracking weight on the uneven tiles, from the softsoup's weights.  Not shipped: save 58
-# passes the robustness suite in every condition, but holds uneven8 at 0.565 on seed 0; its resume
-# state, checkpoints/train/hind-robust-steady, stopped at 67, with save 58 kept (docs/decisions.md,
-# "The steady stage").
+# of the tracking weight on the uneven tiles, from the softsoup's weights.  Not shipped itself:
+# save 58 passes the robustness suite in every condition, but holds uneven8 at 0.565 on seed 0;
+# its resume state, checkpoints/train/hind-robust-steady, stopped at 138, with saves 58 and 110
+# kept (docs/decisions.md, "The steady stage", "The steady stage run on, and the steadysoup").
 STEADY = Stage("steady", 1000, init=SLIP.init, env=replace(FOOTING.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
 # Steady's saves stand the slippery floor and the soft servos better than the softsoup and the
 # bumps a little worse: the steadysoup stage is the softsoup's weights half and half with steady
