@@ -4,7 +4,8 @@ resume state of the flat-ground quad policy, with fallen starts so it learns to 
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, and calm, mirror, bumpy, quarter and swing from fall-368."""
+weights, calm, mirror, bumpy, quarter and swing from fall-368, and swingsoup (a fall-368 save
+and a swing save averaged)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -105,8 +106,15 @@ QUARTER = Stage("quarter", 300, init=BUMPY.init, env=replace(BUMPY.env, uneven_t
 # shipped: the walk sped up and uneven8 stayed under 63's; its resume state,
 # checkpoints/train/quad-robust-swing, stopped at 185 (docs/decisions.md, "The quad swing stage").
 SWING = Stage("swing", 300, init=BUMPY.init, env=replace(FALL_368.env, swing_height=4.0), ppo=BUMPY.ppo)
+# fall-368 130 held the 8 cm bumps best of the quad saves and walked too slowly on flat ground;
+# swing 74 tracked best and fell on the bumps: the swingsoup stage is 130's weights with 0.15 of
+# swing 74's, with no training.  Not shipped yet: uneven8 0.972 on seed 0, over quad.pt's but under
+# its bar, and the full gate has not run (docs/decisions.md, "The quad swingsoup").
+SWINGSOUP = Stage("swingsoup", 0, init="checkpoints/train/quad-robust-fall-368/model_130.pt",
+                  average=("checkpoints/train/quad-robust-swing/model_74.pt",), average_share=0.15,
+                  env=FALL_368.env, ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING)
+               QUARTER, SWING, SWINGSOUP)
 
 
 def default_config() -> Recipe:
