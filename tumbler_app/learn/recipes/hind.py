@@ -323,7 +323,7 @@ CONE = Stage("cone", 1000, init=SLIP.init, env=replace(SETTLE.env, friction_dema
 # of the tracking weight on the uneven tiles, from the softsoup's weights.  Not shipped itself:
 # save 58 passes the robustness suite in every condition, but holds uneven8 at 0.565 on seed 0;
 # its resume state, checkpoints/train/hind-robust-steady, stopped at 138, with saves 58 and 110
-# kept (docs/decisions.md, "The steady stage", "The steady stage run on, and the steadysoup").
+# kept (docs/decisions.md, "The steady stage", "The steadysoup stage").
 STEADY = Stage("steady", 1000, init=SLIP.init, env=replace(FOOTING.env, uneven_tracking=0.25), ppo=SETTLE.ppo)
 # Steady's saves stand the slippery floor and the soft servos better than the softsoup and the
 # bumps a little worse: the steadysoup stage is the softsoup's weights half and half with steady
