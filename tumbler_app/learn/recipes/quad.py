@@ -108,8 +108,8 @@ QUARTER = Stage("quarter", 300, init=BUMPY.init, env=replace(BUMPY.env, uneven_t
 SWING = Stage("swing", 300, init=BUMPY.init, env=replace(FALL_368.env, swing_height=4.0), ppo=BUMPY.ppo)
 # fall-368 130 held the 8 cm bumps best of the quad saves and walked too slowly on flat ground;
 # swing 74 tracked best and fell on the bumps: the swingsoup stage is 130's weights with 0.15 of
-# swing 74's, with no training.  Not shipped yet: uneven8 0.972 on seed 0, over quad.pt's but under
-# its bar, and the full gate has not run (docs/decisions.md, "The quad swingsoup").
+# swing 74's, with no training.  Not shipped: uneven8 0.972 on seed 0, over quad.pt's but under
+# its bar, and front->quad falls under the switch bar (docs/decisions.md, "The quad swingsoup").
 SWINGSOUP = Stage("swingsoup", 0, init="checkpoints/train/quad-robust-fall-368/model_130.pt",
                   average=("checkpoints/train/quad-robust-swing/model_74.pt",), average_share=0.15,
                   env=FALL_368.env, ppo=BUMPY.ppo)
