@@ -4,8 +4,8 @@ resume state of the flat-ground quad policy, with fallen starts so it learns to 
 with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, calm, mirror, bumpy, quarter and swing from fall-368, and swingsoup (a fall-368 save
-and a swing save averaged)."""
+weights, calm, mirror, bumpy, quarter and swing from fall-368, swingsoup (a fall-368 save
+and a swing save averaged), and takeover from the swingsoup's weights."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -113,8 +113,15 @@ SWING = Stage("swing", 300, init=BUMPY.init, env=replace(FALL_368.env, swing_hei
 SWINGSOUP = Stage("swingsoup", 0, init="checkpoints/train/quad-robust-fall-368/model_130.pt",
                   average=("checkpoints/train/quad-robust-swing/model_74.pt",), average_share=0.15,
                   env=FALL_368.env, ppo=BUMPY.ppo)
+# The swingsoup's slow walk took over from the front stance less surely than quad.pt; in fall-368's
+# starts a sixth of the envs begin in a recorded front stance.  The takeover stage trains the
+# swingsoup's weights with the rehandover stage's shares, every bipedal start drawn from the bank
+# of the three bipedal files (half of it front), so three in ten envs begin in a front stance.
+TAKEOVER = Stage("takeover", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
+                 env=replace(FALL_368.env, reset_shares=REHANDOVER.env.reset_shares, bank_share=1.0),
+                 ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER)
 
 
 def default_config() -> Recipe:
