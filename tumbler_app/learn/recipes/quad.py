@@ -5,7 +5,7 @@ with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
 weights, calm, mirror, bumpy, quarter and swing from fall-368, swingsoup (a fall-368 save
-and a swing save averaged), and takeover from the swingsoup's weights."""
+and a swing save averaged), and takeover and high from the swingsoup's weights."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -120,8 +120,14 @@ SWINGSOUP = Stage("swingsoup", 0, init="checkpoints/train/quad-robust-fall-368/m
 TAKEOVER = Stage("takeover", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
                  env=replace(FALL_368.env, reset_shares=REHANDOVER.env.reset_shares, bank_share=1.0),
                  ppo=BUMPY.ppo)
+# On uneven8 the swingsoup's falls begin where the calf capsule ends, just above a foot landing on
+# a bump's face, and 8 cm is the uneven tiles' top level, where envs that pass are sent back to a
+# random level.  The high stage is fall-368's env with uneven tiles of 4-10 cm (the hind high
+# stage's), so 8 cm is a middle level, from the swingsoup's weights.
+HIGH = Stage("high", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
+             env=replace(FALL_368.env, uneven_cm=(4.0, 10.0)), ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP, TAKEOVER)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH)
 
 
 def default_config() -> Recipe:
