@@ -117,13 +117,19 @@ SWINGSOUP = Stage("swingsoup", 0, init="checkpoints/train/quad-robust-fall-368/m
 # starts a sixth of the envs begin in a recorded front stance.  The takeover stage trains the
 # swingsoup's weights with the rehandover stage's shares, every bipedal start drawn from the bank
 # of the three bipedal files (half of it front), so three in ten envs begin in a front stance.
+# Not shipped: front->quad rose by 14 iterations, but uneven8 fell and the walk slowed to a near
+# stand; its resume state, checkpoints/train/quad-robust-takeover, stopped at 314
+# (docs/decisions.md, "The quad takeover and high stages").
 TAKEOVER = Stage("takeover", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
                  env=replace(FALL_368.env, reset_shares=REHANDOVER.env.reset_shares, bank_share=1.0),
                  ppo=BUMPY.ppo)
 # On uneven8 the swingsoup's falls begin where the calf capsule ends, just above a foot landing on
 # a bump's face, and 8 cm is the uneven tiles' top level, where envs that pass are sent back to a
 # random level.  The high stage is fall-368's env with uneven tiles of 4-10 cm (the hind high
-# stage's), so 8 cm is a middle level, from the swingsoup's weights.
+# stage's), so 8 cm is a middle level, from the swingsoup's weights.  Not shipped: the walk
+# slowed and uneven8 fell as in the takeover stage; its resume state,
+# checkpoints/train/quad-robust-high, stopped at 159 (docs/decisions.md, "The quad takeover and
+# high stages").
 HIGH = Stage("high", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
              env=replace(FALL_368.env, uneven_cm=(4.0, 10.0)), ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
