@@ -5,7 +5,7 @@ with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
 weights, calm, mirror, bumpy, quarter and swing from fall-368, swingsoup (a fall-368 save
-and a swing save averaged), and takeover and high from the swingsoup's weights."""
+and a swing save averaged), and takeover, high and mend from the swingsoup's weights."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -132,8 +132,14 @@ TAKEOVER = Stage("takeover", 400, init=SWINGSOUP.init, average=SWINGSOUP.average
 # high stages").
 HIGH = Stage("high", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
              env=replace(FALL_368.env, uneven_cm=(4.0, 10.0)), ppo=BUMPY.ppo)
+# In both runs from the swingsoup front->quad rose within 15 iterations (fall-368 130 itself took
+# over in 0.92 on seed 1), and the bumps were lost later, as the action std rose.  The mend stage is
+# fall-368 from the swingsoup's weights at a fixed learning rate of a third of the adaptive one's
+# usual, to take the first step and not the rest.
+MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
+             env=FALL_368.env, ppo=replace(BUMPY.ppo, learning_rate=3e-5, schedule="fixed"))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND)
 
 
 def default_config() -> Recipe:
