@@ -135,7 +135,9 @@ HIGH = Stage("high", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # In both runs from the swingsoup front->quad rose within 15 iterations (fall-368 130 itself took
 # over in 0.92 on seed 1), and the bumps were lost later, as the action std rose.  The mend stage is
 # fall-368 from the swingsoup's weights at a fixed learning rate of a third of the adaptive one's
-# usual, to take the first step and not the rest.
+# usual, to take the first step and not the rest.  Not shipped: front->quad rose, but the walk on
+# flat ground slowed past the survival bar's forward RMSE at every save; its resume state,
+# checkpoints/train/quad-robust-mend, stopped at 51 (docs/decisions.md, "The quad mend stage").
 MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
              env=FALL_368.env, ppo=replace(BUMPY.ppo, learning_rate=3e-5, schedule="fixed"))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
