@@ -592,6 +592,30 @@ def test_swing_height_penalises_a_low_step_at_touchdown():
     assert (h0 > SWING_HEIGHT_M).all() and paid == 0.0
 
 
+def test_touchdown_speed_penalises_a_foot_landing_on_the_move():
+    """Dropped from 3 cm, the feet come straight down and their touchdowns cost little;
+    dropped gliding forward at 1 m/s, each foot lands at up to that speed (the step's mean, so
+    friction may slow it in the step it lands) and costs up to w * dt * v^2."""
+    def drop(vx):
+        env = make(mode="quad", num_envs=4, reset_shares=(1.0, 0.0, 0.0), pushes=False, randomize=False,
+                   noise=False, touchdown_speed=1.0)
+        rows = np.arange(4)
+        env.set_commands(rows, np.tile([0.5, 0.0, 0.0], (4, 1)))
+        env.starts._raise(rows, np.full(4, 0.03))
+        env.physics.state[rows, env.physics.qvel.start] = vx
+        touched, paid = np.zeros((4, 4), bool), 0.0
+        while not touched.all():
+            _, _, _, ex = env.step(torch.zeros(4, 12))
+            touched |= env.last_contact
+            paid += ex["log"]["/reward/touchdown_speed"]
+        return paid
+
+    landing = -1.0 * 0.02 * 4 * 1.0 ** 2       # four feet at 1 m/s, per env
+    gliding = drop(1.0)
+    assert landing <= gliding <= 0.25 * landing     # each foot's speed in [v / 2, v]
+    assert abs(drop(0.0)) < 0.2 * abs(gliding)      # straight down: only the feet's splay as the legs take the weight
+
+
 def test_fall_penalty_is_paid_on_the_step_an_episode_ends_in_a_fall():
     """A hind-mode robot on four legs with zero actions topples or touches down and its episode ends;
     that step pays -w on top of rewards clipped at 0, and no other step does."""

@@ -11,7 +11,8 @@ def inputs(b=2, **kw):
                 prev_action=np.zeros((b, 12)), q_dev=np.zeros((b, 12)), up_cos=np.ones(b),
                 base_height=np.full(b, 0.55), target_height=0.55, feet_force=np.zeros((b, 4)),
                 feet_contact=np.zeros((b, 4), bool), first_contact=np.zeros((b, 4), bool),
-                air_time=np.zeros((b, 4)), swing_peak=np.zeros((b, 4)), lifted=np.array([True, True, False, False]),
+                air_time=np.zeros((b, 4)), swing_peak=np.zeros((b, 4)), touchdown_speed=np.zeros((b, 4)),
+                lifted=np.array([True, True, False, False]),
                 collisions=np.zeros(b), shin_clearance=np.full((b, 4), 0.1), friction_ratio=np.zeros((b, 4)), theta=np.zeros(b), pendulum_length=np.full(b, 0.5), handle=np.zeros(b),
                 gravity_body=np.tile([0.0, 0.0, -1.0], (b, 1)), prev_roll_potential=np.zeros(b), fell=np.zeros(b, bool))
     base.update(kw)
@@ -150,6 +151,12 @@ TERM_CASES = [
      [0.25 + 0.04, 0.0]),
     ("swing_height", dict(command=np.zeros((2, 3)), first_contact=np.ones((2, 4), bool),
                           swing_peak=np.zeros((2, 4))), [0.0, 0.0]),
+    # stance feet touching down: their squared horizontal speed, only while moving; a foot still in
+    # the air and a lifted foot (the hind mode's front feet) cost nothing
+    ("touchdown_speed", dict(command=np.array([[0.5, 0, 0], [0.0, 0, 0]]),
+                             first_contact=np.array([[True, False, True, False], [True, True, True, True]]),
+                             touchdown_speed=np.array([[0.5, 2.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0]])),
+     [1.0, 0.0]),
     ("base_height", dict(base_height=np.array([0.45, 0.6])), [0.01, 0.0025]),
     ("standing_tall", dict(base_height=np.array([0.45, 0.55])), [E(-1.0), 1.0]),
     ("standing_tall", dict(base_height=np.array([0.75, 0.35])), [E(-4.0), E(-4.0)]),

@@ -49,6 +49,7 @@ class RewardInputs:
     first_contact: np.ndarray  # (B, 4) bool, touched down this step
     air_time: np.ndarray       # (B, 4) seconds in the air before this step's touchdown
     swing_peak: np.ndarray | None  # (B, 4) highest foot centre above the ground in the swing before this step
+    touchdown_speed: np.ndarray | None  # (B, 4) each foot's horizontal speed over the last control step (m/s)
     lifted: np.ndarray         # (4,) feet that must stay up in this mode
     collisions: np.ndarray     # (B,) thigh / calf ground contacts
     shin_clearance: np.ndarray | None  # (B, 4) least height of each calf capsule above the ground (m)
@@ -151,6 +152,13 @@ def swing_height(s):
     return ((short ** 2) * s.first_contact * ~s.lifted).sum(axis=1) * _moving(s)
 
 
+def touchdown_speed(s):
+    """Each stance foot's squared horizontal speed as it touches down, while a speed is commanded:
+    a foot still swinging forward as it comes down meets a bump's face, and the calf just above it
+    touches (docs/decisions.md, "The quad touchdown stage")."""
+    return ((s.touchdown_speed ** 2) * s.first_contact * ~s.lifted).sum(axis=1) * _moving(s)
+
+
 def base_height(s):
     return (s.base_height - s.target_height) ** 2
 
@@ -215,14 +223,14 @@ SHAPING = ("righting", "termination")
 
 TERMS = {f.__name__: f for f in (
     tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, friction_demand, lin_vel_up, ang_vel_tilt,
-    action_rate, joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, base_height,
+    action_rate, joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, touchdown_speed, base_height,
     standing_tall, single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting, termination)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
     "r2": ("collision", "shin_clearance", "friction_demand"),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
-    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "base_height", "standing_tall",
+    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "touchdown_speed", "base_height", "standing_tall",
            "single_support", "righting", "termination"),
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
@@ -253,13 +261,15 @@ SCALES = {"hind": dict(_BIPED), "front": dict(_BIPED), "quad": _QUAD}
 
 
 def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, shin_weight: float = 0.0,
-               swing_weight: float = 0.0, fall_weight: float = 0.0, friction_weight: float = 0.0) -> dict:
+               swing_weight: float = 0.0, fall_weight: float = 0.0, friction_weight: float = 0.0,
+               touchdown_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
     righting shaping and the shin-clearance, swing-height, fall and friction-demand penalties added
     at their weights (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
     table = dict(SCALES[mode])
     for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight),
-                         ("swing height", swing_weight), ("fall", fall_weight), ("friction demand", friction_weight)):
+                         ("swing height", swing_weight), ("fall", fall_weight), ("friction demand", friction_weight),
+                         ("touchdown speed", touchdown_weight)):
         if weight < 0:
             raise ValueError(f"{name} weight must be >= 0, got {weight}")
     if righting_weight > 0:
@@ -272,6 +282,8 @@ def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, 
         table["termination"] = -fall_weight
     if friction_weight > 0:
         table["friction_demand"] = -friction_weight
+    if touchdown_weight > 0:
+        table["touchdown_speed"] = -touchdown_weight
     if ablation in ("no-r3", "no-r5"):
         for term in GROUPS[ablation[3:]]:
             table.pop(term, None)

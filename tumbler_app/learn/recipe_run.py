@@ -47,6 +47,7 @@ def _validate(recipe: Recipe, stage: Stage) -> None:
     bounded = (("learning_rate", ppo.learning_rate, 1e-6, 1e-2), ("entropy_coef", ppo.entropy_coef, 0, 1),
                ("mirror", ppo.mirror, 0, 100), ("beta", ppo.beta, 0, 1), ("righting", env_stage.righting, 0, 10),
                ("shin_clearance", env_stage.shin_clearance, 0, 10), ("swing_height", env_stage.swing_height, 0, 100),
+               ("touchdown_speed", env_stage.touchdown_speed, 0, 100),
                ("fall_penalty", env_stage.fall_penalty, 0, 100),
                ("episode_s", env_stage.episode_s, 2, 60), ("bank_share", env_stage.bank_share, 0, 1),
                ("curriculum_keep_after", env_stage.curriculum_keep_after, 0, 1))

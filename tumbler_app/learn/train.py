@@ -32,7 +32,7 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
-                  "shin_clearance", "swing_height", "fall_penalty", "friction_demand", "episode_s", "randomization",
+                  "shin_clearance", "swing_height", "touchdown_speed", "fall_penalty", "friction_demand", "episode_s", "randomization",
                   "push_interval_range", "curriculum_init_level", "curriculum_keep_after", "tile_weights",
                   "command_range", "uneven_cm", "still_start", "tracking_sigma", "uneven_tracking",
                   "estimate_friction")
@@ -203,6 +203,7 @@ def make_env(settings: dict, seed: int):
                        righting=settings.get("righting") or 0.0,
                        shin_clearance=settings.get("shin_clearance") or 0.0,
                        swing_height=settings.get("swing_height") or 0.0,
+                       touchdown_speed=settings.get("touchdown_speed") or 0.0,
                        fall_penalty=settings.get("fall_penalty") or 0.0,
                        friction_demand=settings.get("friction_demand") or 0.0,
                        still_start=settings.get("still_start") or 0.0,

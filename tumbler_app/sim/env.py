@@ -82,6 +82,7 @@ class EnvConfig:
     righting: float = 0.0                  # weight of the righting shaping (rewards.roll_potential); 0: off
     shin_clearance: float = 0.0            # weight of the shin-clearance penalty (rewards.shin_clearance); 0: off
     swing_height: float = 0.0              # weight of the swing-height penalty (rewards.swing_height); 0: off
+    touchdown_speed: float = 0.0           # weight of the touchdown-speed penalty (rewards.touchdown_speed); 0: off
     fall_penalty: float = 0.0              # paid on the step an episode ends in a fall (rewards.termination); 0: off
     friction_demand: float = 0.0           # weight of the friction-demand penalty (rewards.friction_demand); 0: off
     still_start: float = 0.0               # share of episodes told to stand still for STILL_START_S first, as
@@ -149,7 +150,8 @@ class EnvConfig:
             lo, hi = self.uneven_cm
             if not 0.0 < lo <= hi <= 20.0:
                 raise ValueError(f"uneven_cm must satisfy 0 < lo <= hi <= 20, got {self.uneven_cm}")
-        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance, self.swing_height, self.fall_penalty)
+        scales_for(self.mode, self.ablation, self.righting, self.shin_clearance, self.swing_height, self.fall_penalty,
+                   touchdown_weight=self.touchdown_speed)
 
 
 class TumblerEnv:
@@ -203,7 +205,7 @@ class TumblerEnv:
         if cfg.floor_friction is not None and ranges is None:
             self.dr.fix_floor_friction(cfg.floor_friction)
         self.scales = scales_for(cfg.mode, cfg.ablation, cfg.righting, cfg.shin_clearance, cfg.swing_height,
-                                 cfg.fall_penalty, cfg.friction_demand)
+                                 cfg.fall_penalty, cfg.friction_demand, cfg.touchdown_speed)
         if cfg.uneven_tracking is not None:    # an env keeps its tile type for the run, so its weight is fixed
             on_uneven = self.curriculum.kind == self.curriculum.layout.types.index("uneven")
             self.scales["tracking_lin_vel"] = self.scales["tracking_lin_vel"] * np.where(on_uneven, cfg.uneven_tracking, 1.0)
@@ -226,6 +228,7 @@ class TumblerEnv:
         self.last_push = np.zeros((n, 2))
         self.air_time = np.zeros((n, 4))
         self.swing_peak = np.zeros((n, 4))          # highest foot centre above the ground since lift-off
+        self.feet_xy = np.zeros((n, 4, 2))          # the feet's place one control step back (touchdown speed)
         self.last_contact = np.zeros((n, 4), dtype=bool)
         self.grace_steps = np.zeros(n, dtype=np.int64)
         self.has_stood = np.zeros(n, dtype=bool)     # stood in the mode's stance this episode
@@ -448,6 +451,11 @@ class TumblerEnv:
             np.maximum(self.swing_peak, q["feet_height"], out=self.swing_peak)
             self.swing_peak[contact] = 0.0
         self.last_contact = contact
+        speed = None
+        if "touchdown_speed" in self.scales:
+            xy = q["feet_pos"][:, :, :2]
+            speed = np.linalg.norm(xy - self.feet_xy, axis=2) / CONTROL_DT
+            self.feet_xy = xy.copy()
         ratio = None
         if "friction_demand" in self.scales:   # read from the sensors only where a reward reads it
             cone = self.physics.sensordata[:, self.layout["feet_cone"]].reshape(-1, 4, 3)
@@ -461,7 +469,8 @@ class TumblerEnv:
             action=self.actions, prev_action=self.prev_actions, q_dev=q["q"] - self.q_default,
             up_cos=q["up_cos"], base_height=q["base_height"], target_height=self.mode.target_height,
             feet_force=q["feet_force"], feet_contact=contact, first_contact=first, air_time=air,
-            swing_peak=peak, lifted=self.mode.lifted, collisions=q["limb_contacts"], shin_clearance=q["shin_clearance"],
+            swing_peak=peak, touchdown_speed=speed, lifted=self.mode.lifted, collisions=q["limb_contacts"],
+            shin_clearance=q["shin_clearance"],
             friction_ratio=ratio,
             theta=q["theta"], pendulum_length=q["length"], handle=q["handle"], gravity_body=q["gravity_body"],
             prev_roll_potential=self.roll_potential, fell=fell, tracking_sigma=self.config.tracking_sigma)
@@ -556,6 +565,8 @@ class TumblerEnv:
                 self.carry_history[banked_rows] = True
         self.air_time[rows] = 0.0
         self.swing_peak[rows] = 0.0
+        # a reset moves the feet: the first step's touchdown speed starts from the new place
+        self.feet_xy[rows] = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)[:, :, :2]
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0
         self._resample_commands(rows)

@@ -31,6 +31,7 @@ class EnvStage:
     righting: float | None = None
     shin_clearance: float | None = None
     swing_height: float | None = None
+    touchdown_speed: float | None = None
     fall_penalty: float | None = None
     friction_demand: float | None = None
     still_start: float | None = None

@@ -5,7 +5,7 @@ with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
 weights, calm, mirror, bumpy, quarter and swing from fall-368, swingsoup (a fall-368 save
-and a swing save averaged), and takeover, high and mend from the swingsoup's weights."""
+and a swing save averaged), and takeover, high, mend and touchdown from the swingsoup's weights."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -140,8 +140,14 @@ HIGH = Stage("high", 400, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # checkpoints/train/quad-robust-mend, stopped at 51 (docs/decisions.md, "The quad mend stage").
 MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, average_share=SWINGSOUP.average_share,
              env=FALL_368.env, ppo=replace(BUMPY.ppo, learning_rate=3e-5, schedule="fixed"))
+# The swingsoup's falls on the bumps begin at the calf just above a foot that lands on a bump's
+# face (docs/decisions.md, "The quad takeover and high stages"): the touchdown stage is fall-368's
+# env with the touchdown-speed penalty (rewards.touchdown_speed), so feet come down from above and
+# not while still swinging forward, from the swingsoup's weights.
+TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
+                  average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=2.0), ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN)
 
 
 def default_config() -> Recipe:
