@@ -143,9 +143,11 @@ MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # The swingsoup's falls on the bumps begin at the calf just above a foot that lands on a bump's
 # face (docs/decisions.md, "The quad takeover and high stages"): the touchdown stage is fall-368's
 # env with the touchdown-speed penalty (rewards.touchdown_speed), so feet come down from above and
-# not while still swinging forward, from the swingsoup's weights.
+# not while still swinging forward, from the swingsoup's weights.  At weight 2.0 its first
+# iterations paid three times the linear tracking reward for it; at 0.5 it weighs about as the
+# fall penalty does.
 TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
-                  average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=2.0), ppo=BUMPY.ppo)
+                  average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=0.5), ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN)
 
