@@ -145,7 +145,10 @@ MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # env with the touchdown-speed penalty (rewards.touchdown_speed), so feet come down from above and
 # not while still swinging forward, from the swingsoup's weights.  At weight 2.0 its first
 # iterations paid three times the linear tracking reward for it; at 0.5 it weighs about as the
-# fall penalty does.
+# fall penalty does.  Not shipped yet: save 65 is the candidate for quad.pt (uneven8 over quad.pt's,
+# every other quad bar checked on seed 0 passes); its resume state,
+# checkpoints/train/quad-robust-touchdown, stopped at 97, with model_65 kept (docs/decisions.md,
+# "The quad touchdown stage").
 TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
                   average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=0.5), ppo=BUMPY.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
