@@ -223,15 +223,16 @@ SHAPING = ("righting", "termination")
 
 TERMS = {f.__name__: f for f in (
     tracking_lin_vel, tracking_ang_vel, collision, shin_clearance, friction_demand, lin_vel_up, ang_vel_tilt,
-    action_rate, joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, touchdown_speed, base_height,
-    standing_tall, single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting, termination)}
+    action_rate, joint_deviation, orientation, lifted_foot_force, feet_air_time, swing_height, touchdown_speed,
+    base_height, standing_tall, single_support, vhip_angle, vhip_acceleration, cart_table_handle, righting,
+    termination)}
 
 GROUPS = {
     "r1": ("tracking_lin_vel", "tracking_ang_vel"),
     "r2": ("collision", "shin_clearance", "friction_demand"),
     "r3": ("lin_vel_up", "ang_vel_tilt", "action_rate", "joint_deviation"),
-    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "touchdown_speed", "base_height", "standing_tall",
-           "single_support", "righting", "termination"),
+    "r4": ("orientation", "lifted_foot_force", "feet_air_time", "swing_height", "touchdown_speed", "base_height",
+           "standing_tall", "single_support", "righting", "termination"),
     "r5": ("vhip_angle", "vhip_acceleration", "cart_table_handle"),
 }
 
@@ -264,7 +265,7 @@ def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, 
                swing_weight: float = 0.0, fall_weight: float = 0.0, friction_weight: float = 0.0,
                touchdown_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping and the shin-clearance, swing-height, fall and friction-demand penalties added
+    righting shaping and the shin-clearance, swing-height, touchdown-speed, fall and friction-demand penalties added
     at their weights (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
     table = dict(SCALES[mode])
     for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight),

@@ -32,7 +32,8 @@ DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ab
 RUN_FILE = "run.json"
 # Where episodes start (EnvConfig fields of the same names; None: the env's defaults).  Kept on resume.
 START_SETTINGS = ("reset_shares", "biped_tilt", "fallen_tilt", "handover_from", "bank_share", "righting",
-                  "shin_clearance", "swing_height", "touchdown_speed", "fall_penalty", "friction_demand", "episode_s", "randomization",
+                  "shin_clearance", "swing_height", "touchdown_speed", "fall_penalty", "friction_demand", "episode_s",
+                  "randomization",
                   "push_interval_range", "curriculum_init_level", "curriculum_keep_after", "tile_weights",
                   "command_range", "uneven_cm", "still_start", "tracking_sigma", "uneven_tracking",
                   "estimate_friction")

@@ -151,7 +151,7 @@ class EnvConfig:
             if not 0.0 < lo <= hi <= 20.0:
                 raise ValueError(f"uneven_cm must satisfy 0 < lo <= hi <= 20, got {self.uneven_cm}")
         scales_for(self.mode, self.ablation, self.righting, self.shin_clearance, self.swing_height, self.fall_penalty,
-                   touchdown_weight=self.touchdown_speed)
+                   self.friction_demand, self.touchdown_speed)
 
 
 class TumblerEnv:
@@ -565,8 +565,8 @@ class TumblerEnv:
                 self.carry_history[banked_rows] = True
         self.air_time[rows] = 0.0
         self.swing_peak[rows] = 0.0
-        # a reset moves the feet: the first step's touchdown speed starts from the new place
-        self.feet_xy[rows] = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)[:, :, :2]
+        if "touchdown_speed" in self.scales:   # a reset moves the feet: the next speed starts from their new place
+            self.feet_xy[rows] = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)[:, :, :2]
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0
         self._resample_commands(rows)
