@@ -265,8 +265,9 @@ def scales_for(mode: str, ablation: str = "none", righting_weight: float = 0.0, 
                swing_weight: float = 0.0, fall_weight: float = 0.0, friction_weight: float = 0.0,
                touchdown_weight: float = 0.0) -> dict:
     """The mode's table, with a reward group dropped for the ablations no-r3 / no-r5, and the
-    righting shaping and the shin-clearance, swing-height, touchdown-speed, fall and friction-demand penalties added
-    at their weights (opt-in, so the tables stay the ones the recipes' earlier stages trained with)."""
+    righting shaping and the shin-clearance, swing-height, touchdown-speed, fall and friction-demand
+    penalties added at their weights (opt-in, so the tables stay the ones the recipes' earlier stages
+    trained with)."""
     table = dict(SCALES[mode])
     for name, weight in (("righting", righting_weight), ("shin clearance", shin_weight),
                          ("swing height", swing_weight), ("fall", fall_weight), ("friction demand", friction_weight),

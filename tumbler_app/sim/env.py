@@ -455,7 +455,7 @@ class TumblerEnv:
         if "touchdown_speed" in self.scales:
             xy = q["feet_pos"][:, :, :2]
             speed = np.linalg.norm(xy - self.feet_xy, axis=2) / CONTROL_DT
-            self.feet_xy = xy.copy()
+            self.feet_xy[:] = xy
         ratio = None
         if "friction_demand" in self.scales:   # read from the sensors only where a reward reads it
             cone = self.physics.sensordata[:, self.layout["feet_cone"]].reshape(-1, 4, 3)
@@ -566,7 +566,7 @@ class TumblerEnv:
         self.air_time[rows] = 0.0
         self.swing_peak[rows] = 0.0
         if "touchdown_speed" in self.scales:   # a reset moves the feet: the next speed starts from their new place
-            self.feet_xy[rows] = self.physics.sensordata[rows][:, self.layout["feet_pos"]].reshape(-1, 4, 3)[:, :, :2]
+            self.feet_xy[rows] = self.physics.sensordata[rows, self.layout["feet_pos"]].reshape(-1, 4, 3)[:, :, :2]
         self.last_contact[rows] = False
         self.last_push[rows] = 0.0
         self._resample_commands(rows)
