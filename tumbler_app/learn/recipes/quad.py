@@ -5,7 +5,8 @@ with the handover starts again, on the mixed ground; quad-robust then runs
 rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
 terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
 weights, calm, mirror, bumpy, quarter and swing from fall-368, swingsoup (a fall-368 save
-and a swing save averaged), and takeover, high, mend and touchdown from the swingsoup's weights."""
+and a swing save averaged), and takeover, high, mend and touchdown from the swingsoup's weights, and estimate from touchdown's
+save 65."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -151,8 +152,14 @@ MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # "The quad touchdown stage").
 TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
                   average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=0.5), ppo=BUMPY.ppo)
+# Touchdown 65's estimator guesses the sideways speed on flat ground a third worse than quad.pt's
+# (docs/decisions.md, "The quad touchdown stage"): the touchdown stage from its save 65 with the
+# estimator's loss weighted nine times the policy's (beta 0.9) and a fixed learning rate that
+# keeps the walk near its init.  Being tried.
+ESTIMATE = Stage("estimate", 100, init="checkpoints/train/quad-robust-touchdown/model_65.pt", env=TOUCHDOWN.env,
+                 ppo=replace(TOUCHDOWN.ppo, beta=0.9, learning_rate=2e-5, schedule="fixed"))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE)
 
 
 def default_config() -> Recipe:
