@@ -153,11 +153,11 @@ MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
                   average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=0.5), ppo=BUMPY.ppo)
 # Touchdown 65's estimator guesses the sideways speed on flat ground a third worse than quad.pt's
-# (docs/decisions.md, "The quad touchdown stage"): the touchdown stage from its save 65 with the
-# estimator's loss weighted nine times the policy's (beta 0.9) and a fixed learning rate that
-# keeps the walk near its init.  Being tried.
+# (docs/decisions.md, "The quad touchdown stage"), and weighting the estimator's loss 0.9 slowed the
+# walk within 12 iterations: the estimate stage trains the estimator alone (beta 1: the actor and
+# critic get no gradient and stay as they were), from touchdown's save 65.  Being tried.
 ESTIMATE = Stage("estimate", 100, init="checkpoints/train/quad-robust-touchdown/model_65.pt", env=TOUCHDOWN.env,
-                 ppo=replace(TOUCHDOWN.ppo, beta=0.9, learning_rate=2e-5, schedule="fixed"))
+                 ppo=replace(TOUCHDOWN.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE)
 
