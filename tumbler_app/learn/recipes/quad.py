@@ -1,12 +1,12 @@
 """Quadruped recipes: `quad` from scratch (walking, then coming down from every bipedal tilt,
 then taking over mid-stride from recorded hind and front policies), `quad-robust` from the kept
 resume state of the flat-ground quad policy, with fallen starts so it learns to get up.  Both end
-with the handover starts again, on the mixed ground; quad-robust then runs
-rehandover and terrain, each from robust-handover's weights (neither shipped), and all-levels from
-terrain's, which made quad.pt, then shins and fall from all-levels, fall-368 from quad.pt's
-weights, calm, mirror, bumpy, quarter and swing from fall-368, swingsoup (a fall-368 save
-and a swing save averaged), and takeover, high, mend and touchdown from the swingsoup's weights, and estimate from touchdown's
-save 65."""
+with the handover starts again, on the mixed ground; quad-robust then runs rehandover and terrain,
+each from robust-handover's weights (neither shipped), all-levels from terrain's, shins and fall
+from all-levels, fall-368 from all-levels 368's weights, calm, mirror, bumpy, quarter and swing
+from fall-368, swingsoup (a fall-368 save and a swing save averaged), takeover, high, mend and
+touchdown from the swingsoup's weights (touchdown at 65 is quad.pt), and estimate-mix and
+estimate from touchdown 65."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -65,7 +65,7 @@ FALL = Stage("fall", 400, init="checkpoints/train/quad-robust-all-levels/model_6
 # fall-368 stage takes 368's actor from a kept copy of that file (checkpoints/base/
 # quad-all-levels-368.pt, which shipping never overwrites) and the critic from 630, the nearest
 # value function of that run; a shipped file keeps no action std, so the stage sets the one that
-# run logged near 368.  quad.pt is this stage at 63; its resume state,
+# run logged near 368.  quad.pt was this stage at 63 until touchdown; its resume state,
 # checkpoints/train/quad-robust-fall-368, stopped at 135, with model_63 kept (docs/decisions.md,
 # "quad.pt from quad.pt's own weights with the fall penalty").
 FALL_368 = Stage("fall-368", 400, init="checkpoints/base/quad-all-levels-368.pt",
@@ -146,20 +146,24 @@ MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # env with the touchdown-speed penalty (rewards.touchdown_speed), so feet come down from above and
 # not while still swinging forward, from the swingsoup's weights.  At weight 2.0 its first
 # iterations paid three times the linear tracking reward for it; at 0.5 it weighs about as the
-# fall penalty does.  Not shipped yet: save 65 is the candidate for quad.pt (uneven8 over quad.pt's,
-# every other quad bar checked on seed 0 passes); its resume state,
+# fall penalty does.  quad.pt is this stage at 65; its resume state,
 # checkpoints/train/quad-robust-touchdown, stopped at 97, with model_65 kept (docs/decisions.md,
-# "The quad touchdown stage").
+# "The quad touchdown stage", "quad.pt is touchdown 65").
 TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
                   average_share=SWINGSOUP.average_share, env=replace(FALL_368.env, touchdown_speed=0.5), ppo=BUMPY.ppo)
 # Touchdown 65's estimator guesses the sideways speed on flat ground a third worse than quad.pt's
-# (docs/decisions.md, "The quad touchdown stage"), and weighting the estimator's loss 0.9 slowed the
-# walk within 12 iterations: the estimate stage trains the estimator alone (beta 1: the actor and
-# critic get no gradient and stay as they were), from touchdown's save 65.  Being tried.
-ESTIMATE = Stage("estimate", 100, init="checkpoints/train/quad-robust-touchdown/model_65.pt", env=TOUCHDOWN.env,
+# before it (docs/decisions.md, "The quad touchdown stage"): the estimate-mix stage is the touchdown
+# stage from its save 65 with the estimator's loss weighted nine times the policy's (beta 0.9) at a
+# fixed learning rate.  Not shipped: by 12 iterations the walk had slowed past the survival bar's
+# forward RMSE; the estimate stage trains the estimator alone (beta 1: the actor and critic get no
+# gradient), from 65 too.  Not shipped: the estimator's error on flat ground rose.  Neither run's
+# state was kept (docs/decisions.md, "The quad estimate stages").
+ESTIMATE_MIX = Stage("estimate-mix", 100, init="checkpoints/train/quad-robust-touchdown/model_65.pt",
+                     env=TOUCHDOWN.env, ppo=replace(TOUCHDOWN.ppo, beta=0.9, learning_rate=2e-5, schedule="fixed"))
+ESTIMATE = Stage("estimate", 100, init=ESTIMATE_MIX.init, env=TOUCHDOWN.env,
                  ppo=replace(TOUCHDOWN.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE)
 
 
 def default_config() -> Recipe:
