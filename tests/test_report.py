@@ -33,3 +33,13 @@ def test_check_fails_when_a_card_changes(tmp_path):
     assert run_report(_args(tmp_path, check=True)) == 1
     assert run_report(_args(tmp_path, check=False)) == 0
     assert "0.12" in readme_table({"hind": card}) and "| 0.12 |" in (tmp_path / "README.md").read_text()
+
+
+def test_total_training_is_listed_in_either_card_layout(tmp_path):
+    from tumbler_app.eval.report import results_markdown
+    run = {"iterations": 3812, "samples": 93_700_000, "wall_s": 7200.0}
+    flat = {"mode": "quad", "iterations": 65, "samples": 1_600_000, "wall_s": 712, "total_with_init_runs": run}
+    nested = {**flat, "mode": "hind", "total_with_init_runs": {"total": run, "stages": {}}}
+    text = results_markdown({"quad": flat, "hind": nested}, tmp_path)
+    lines = [line for line in text.splitlines() if "with the runs it starts from" in line]
+    assert len(lines) == 2 and all("3812 iterations, 93.7 M samples, 2.0 h" in line for line in lines)

@@ -162,7 +162,8 @@ def results_markdown(cards: dict, results: Path) -> str:
     out += ["", "## Model cards", ""]
     for mode, card in cards.items():
         recipe = card.get("recipe")
-        total = (card.get("total_with_init_runs") or {}).get("total")
+        runs = card.get("total_with_init_runs") or {}
+        total = runs.get("total") or (runs if "iterations" in runs else None)   # both card layouts
         before = (f" ({total['iterations']} iterations, {_f(total['samples'] / 1e6, 1)} M samples, "
                   f"{_f(total['wall_s'] / 3600, 1)} h with the runs it starts from)") if total else ""
         out.append(f"- **{mode}** ([card](../checkpoints/{mode}.json)): {card.get('iterations', '–')} iterations, "
