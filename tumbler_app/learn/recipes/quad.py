@@ -5,8 +5,8 @@ with the handover starts again, on the mixed ground; quad-robust then runs rehan
 each from robust-handover's weights (neither shipped), all-levels from terrain's, shins and fall
 from all-levels, fall-368 from all-levels 368's weights, calm, mirror, bumpy, quarter and swing
 from fall-368, swingsoup (a fall-368 save and a swing save averaged), takeover, high, mend and
-touchdown from the swingsoup's weights (touchdown at 65 is quad.pt), and estimate-mix and
-estimate from touchdown 65."""
+touchdown from the swingsoup's weights (touchdown at 65 is quad.pt), and estimate-mix,
+estimate and firm from touchdown 65."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -162,8 +162,13 @@ ESTIMATE_MIX = Stage("estimate-mix", 100, init="checkpoints/train/quad-robust-to
                      env=TOUCHDOWN.env, ppo=replace(TOUCHDOWN.ppo, beta=0.9, learning_rate=2e-5, schedule="fixed"))
 ESTIMATE = Stage("estimate", 100, init=ESTIMATE_MIX.init, env=TOUCHDOWN.env,
                  ppo=replace(TOUCHDOWN.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))
+# Touchdown at 0.5 kept the walk's speed for 70 iterations, and its save 65 holds the bumps best of
+# the quad saves, still under uneven8's bar: the firm stage is the touchdown stage at twice the
+# weight (at 2.0 it paid three times the tracking reward), from touchdown 65.  Being tried.
+FIRM = Stage("firm", 300, init=ESTIMATE_MIX.init, env=replace(TOUCHDOWN.env, touchdown_speed=1.0), ppo=TOUCHDOWN.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
-               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE)
+               QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
+               FIRM)
 
 
 def default_config() -> Recipe:
