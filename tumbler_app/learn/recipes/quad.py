@@ -158,14 +158,15 @@ TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.avera
 # forward RMSE; the estimate stage trains the estimator alone (beta 1: the actor and critic get no
 # gradient), from 65 too.  Not shipped: the estimator's error on flat ground rose.  Neither run's
 # state was kept (docs/decisions.md, "The quad estimate stages").
-ESTIMATE_MIX = Stage("estimate-mix", 100, init="checkpoints/train/quad-robust-touchdown/model_65.pt",
-                     env=TOUCHDOWN.env, ppo=replace(TOUCHDOWN.ppo, beta=0.9, learning_rate=2e-5, schedule="fixed"))
-ESTIMATE = Stage("estimate", 100, init=ESTIMATE_MIX.init, env=TOUCHDOWN.env,
+TOUCHDOWN_65 = "checkpoints/train/quad-robust-touchdown/model_65.pt"
+ESTIMATE_MIX = Stage("estimate-mix", 100, init=TOUCHDOWN_65, env=TOUCHDOWN.env,
+                     ppo=replace(TOUCHDOWN.ppo, beta=0.9, learning_rate=2e-5, schedule="fixed"))
+ESTIMATE = Stage("estimate", 100, init=TOUCHDOWN_65, env=TOUCHDOWN.env,
                  ppo=replace(TOUCHDOWN.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))
 # Touchdown at 0.5 kept the walk's speed for 70 iterations, and its save 65 holds the bumps best of
 # the quad saves, still under uneven8's bar: the firm stage is the touchdown stage at twice the
 # weight (at 2.0 it paid three times the tracking reward), from touchdown 65.  Being tried.
-FIRM = Stage("firm", 300, init=ESTIMATE_MIX.init, env=replace(TOUCHDOWN.env, touchdown_speed=1.0), ppo=TOUCHDOWN.ppo)
+FIRM = Stage("firm", 300, init=TOUCHDOWN_65, env=replace(TOUCHDOWN.env, touchdown_speed=1.0), ppo=TOUCHDOWN.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
                FIRM)
