@@ -5,8 +5,8 @@ with the handover starts again, on the mixed ground; quad-robust then runs rehan
 each from robust-handover's weights (neither shipped), all-levels from terrain's, shins and fall
 from all-levels, fall-368 from all-levels 368's weights, calm, mirror, bumpy, quarter and swing
 from fall-368, swingsoup (a fall-368 save and a swing save averaged), takeover, high, mend and
-touchdown from the swingsoup's weights (touchdown at 65 is quad.pt), and estimate-mix,
-estimate and firm from touchdown 65."""
+touchdown from the swingsoup's weights, estimate-mix, estimate and firm from touchdown 65, and
+firmsoup (firm 34 and touchdown 65 averaged)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -165,11 +165,17 @@ ESTIMATE = Stage("estimate", 100, init=TOUCHDOWN_65, env=TOUCHDOWN.env,
                  ppo=replace(TOUCHDOWN.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))
 # Touchdown at 0.5 kept the walk's speed for 70 iterations, and its save 65 holds the bumps best of
 # the quad saves, still under uneven8's bar: the firm stage is the touchdown stage at twice the
-# weight (at 2.0 it paid three times the tracking reward), from touchdown 65.  Being tried.
+# weight (at 2.0 it paid three times the tracking reward), from touchdown 65.  Not shipped: save
+# 34 held the bumps best and walked too slowly on flat ground; its resume state,
+# checkpoints/train/quad-robust-firm, keeps model_34 (docs/decisions.md, "The quad firm stage").
 FIRM = Stage("firm", 300, init=TOUCHDOWN_65, env=replace(TOUCHDOWN.env, touchdown_speed=1.0), ppo=TOUCHDOWN.ppo)
+# firm 34's weights with 0.65 of touchdown 65's, with no training, as the swingsoup was made: the
+# slow walk that holds the bumps and the one that tracks (docs/decisions.md, "The quad firm stage").
+FIRMSOUP = Stage("firmsoup", 0, init="checkpoints/train/quad-robust-firm/model_34.pt", average=(TOUCHDOWN_65,),
+                 average_share=0.65, env=FIRM.env, ppo=FIRM.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
-               FIRM)
+               FIRM, FIRMSOUP)
 
 
 def default_config() -> Recipe:
