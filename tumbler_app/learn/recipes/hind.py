@@ -65,10 +65,12 @@ STRIDE = Stage("stride", 1000, init="checkpoints/train/hind-robust-rise/model_61
 # The quad->hind switch fails mostly in the rear-up from the quad policy's own stance, walking or
 # not (docs/decisions.md, "Faster on the bumps"), which the hind runs never start from: the switch
 # stage starts half its four-leg episodes from recorded quad.pt states (sim/start_bank.py), from
-# the stride state at 625.  Not shipped; its resume state, checkpoints/train/hind-robust-switch,
+# the stride state at 625, with the quad.pt it ran with (kept as checkpoints/base/
+# quad-all-levels-368.pt).  Not shipped; its resume state, checkpoints/train/hind-robust-switch,
 # stopped at 170.
 SWITCH = Stage("switch", 500, init="checkpoints/train/hind-robust-stride/model_625.pt",
-               env=replace(STRIDE.env, handover_from=("checkpoints/quad.pt",), bank_share=0.5), ppo=STRIDE.ppo)
+               env=replace(STRIDE.env, handover_from=("checkpoints/base/quad-all-levels-368.pt",),
+                           bank_share=0.5), ppo=STRIDE.ppo)
 # hind-robust.pt's falls on 8 cm bumps are nearly all a rear calf touching first, and the stride
 # stage's uneven curriculum stopped rising (docs/decisions.md, "The stride stage run on"): the bumps
 # stage puts twice the envs on the uneven tiles and one more share uphill, and doubles the

@@ -146,7 +146,7 @@ MEND = Stage("mend", 100, init=SWINGSOUP.init, average=SWINGSOUP.average, averag
 # env with the touchdown-speed penalty (rewards.touchdown_speed), so feet come down from above and
 # not while still swinging forward, from the swingsoup's weights.  At weight 2.0 its first
 # iterations paid three times the linear tracking reward for it; at 0.5 it weighs about as the
-# fall penalty does.  Save 65 was quad.pt for an hour and is 0.8 of today's (the firmsoup stage);
+# fall penalty does.  Save 65 was quad.pt for an hour and is 0.8 of quad.pt's weights now (firmsoup);
 # its resume state, checkpoints/train/quad-robust-touchdown, stopped at 97, with model_65 kept
 # (docs/decisions.md, "The quad touchdown stage", "quad.pt is touchdown 65").
 TOUCHDOWN = Stage("touchdown", 300, init=SWINGSOUP.init, average=SWINGSOUP.average,
@@ -170,8 +170,8 @@ ESTIMATE = Stage("estimate", 100, init=TOUCHDOWN_65, env=TOUCHDOWN.env,
 # checkpoints/train/quad-robust-firm, keeps model_34 (docs/decisions.md, "The quad firm stage").
 FIRM = Stage("firm", 300, init=TOUCHDOWN_65, env=replace(TOUCHDOWN.env, touchdown_speed=1.0), ppo=TOUCHDOWN.ppo)
 # firm 34's weights with 0.8 of touchdown 65's, with no training, as the swingsoup was made: the
-# slow walk that holds the bumps and the one that tracks and gets up (firm 34 got up in 0.76).  quad.pt is this stage (docs/decisions.md,
-# "The quad firm stage", "quad.pt is the firmsoup").
+# slow walk that holds the bumps and the one that tracks and gets up (firm 34 got up less often).
+# quad.pt is this stage (docs/decisions.md, "The quad firm stage", "quad.pt is the firmsoup").
 FIRMSOUP = Stage("firmsoup", 0, init="checkpoints/train/quad-robust-firm/model_34.pt", average=(TOUCHDOWN_65,),
                  average_share=0.8, env=FIRM.env, ppo=FIRM.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
