@@ -55,7 +55,7 @@ def truncate_history(run_dir: Path, iterations_done: int) -> list[dict]:
     return kept
 
 
-def _write_json_atomic(path: Path, data: dict) -> None:
+def write_json_atomic(path: Path, data: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n")
     os.replace(tmp, path)
@@ -128,5 +128,5 @@ class TrainingLog(Logger):
         print(format_line(record, self.target_iterations), flush=True)
         with open(self.run_dir / HISTORY_FILE, "a") as f:
             f.write(json.dumps(record) + "\n")
-        _write_json_atomic(self.run_dir / PROGRESS_FILE,
+        write_json_atomic(self.run_dir / PROGRESS_FILE,
                            {**self.run_meta, "target_iterations": self.target_iterations, **record})

@@ -24,7 +24,7 @@ from tumbler_app.learn.checkpoint import CheckpointError, plain_data, write_mode
 from tumbler_app.learn.config import (ABLATIONS, ENTROPY_COEF, MODES, PRECISIONS, env_ablation, resolve_precision,
                                       train_config)
 from tumbler_app.learn.curves import plot_learning_curves
-from tumbler_app.learn.progress import read_history, read_progress
+from tumbler_app.learn.progress import read_history, read_progress, write_json_atomic
 from tumbler_app.learn.runner import TumblerRunner, list_checkpoints, newest_checkpoint
 
 DEFAULTS = {"mode": "hind", "num_envs": 1024, "iterations": 1500, "seed": 0, "ablation": "none", "beta": 0.5,
@@ -344,8 +344,8 @@ def _train(settings: dict) -> int:
         stored = _read_run_file(run_dir)
         run_meta.update(init=stored.get("init"), critic_init=stored.get("critic_init"),
                         average=stored.get("average", []), average_share=stored.get("average_share"))
-    if world.is_main:
-        (run_dir / RUN_FILE).write_text(json.dumps({**run_meta, "train_cfg": train_cfg}, indent=2) + "\n")
+    if world.is_main:   # atomic: on a resume the other ranks read this file while rank 0 rewrites it
+        write_json_atomic(run_dir / RUN_FILE, {**run_meta, "train_cfg": train_cfg})
 
     runner = TumblerRunner(env, train_cfg, run_dir, run_meta, settings["iterations"],
                            save_minutes=settings["save_minutes"], keep=settings["keep"], device=settings["device"])
