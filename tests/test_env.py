@@ -274,6 +274,37 @@ def test_domain_randomisation_changes_the_models():
     assert len({m.body_mass[1] for m in plain.physics.models}) == 1
 
 
+def subtree_com(model, qpos, root):
+    """Closed form: the mass-weighted mean of the CoMs of root and every body below it."""
+    import mujoco
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(model, d)
+    below = [b for b in range(model.nbody) if b == root or root in _ancestors(model, b)]
+    return model.body_mass[below] @ d.xipos[below] / model.body_mass[below].sum()
+
+
+def _ancestors(model, b):
+    while b:
+        b = model.body_parentid[b]
+        yield b
+
+
+def test_the_com_sensor_follows_the_randomised_masses_anywhere_on_the_ground():
+    """Heavier or lighter links and payloads change the subtree masses the CoM sensor divides by;
+    stale ones scale the CoM's world position, so the error grows with the distance from the origin."""
+    env = make(mode="quad", num_envs=6, terrain="mixed", randomization="wide")
+    env.step(torch.zeros(6, 12))
+    env.physics.refresh_sensors(np.arange(6))     # the sensors of the state itself, not of the last substep's start
+    com = env.physics.sensordata[:, env.layout["com"]]
+    far = np.linalg.norm(com[:, :2], axis=1).max()
+    assert far > 3.0, "the tiles put the robots away from the origin"
+    for i, m in enumerate(env.physics.models):
+        assert m.body_mass[env.dr.trunk] != env.physics.model.body_mass[env.dr.trunk]
+        truth = subtree_com(m, env.physics.state[i, env.physics.qpos], env.dr.trunk)
+        np.testing.assert_allclose(com[i], truth, atol=1e-6)
+
+
 def test_latency_delays_the_applied_target():
     env = make(num_envs=3, randomize=False)
     env.dr.latency[:] = [0, 2, 6]

@@ -184,13 +184,14 @@ def test_each_robustness_condition_is_the_change_the_issue_names():
     def state(env):
         m, act = env.physics.models[0], env.index.actuator_ids
         return {"damping": m.dof_damping[env.dr.dofs].copy(), "frictionloss": m.dof_frictionloss[env.dr.dofs].copy(),
-                "trunk_kg": m.body_mass[env.dr.trunk], "floor": m.geom_friction[env.dr.floor, 0].copy(),
+                "trunk_kg": m.body_mass[env.dr.trunk], "robot_kg": m.body_subtreemass[env.dr.trunk], "floor": m.geom_friction[env.dr.floor, 0].copy(),
                 "kp": m.actuator_gainprm[act, 0].copy(), "kd": -m.actuator_biasprm[act, 2].copy(),
                 "latency_s": env.dr.latency[0] * CONTROL_DT / SUBSTEPS}
     nominal = state(eval_env("quad", 2, seed=0, randomize=False))
     expect = {"damping1.0": {"damping": nominal["damping"] + 1.0},
               "frictionloss0.3": {"frictionloss": nominal["frictionloss"] + 0.3},
-              "payload3kg": {"trunk_kg": nominal["trunk_kg"] + 3.0},
+              # the robot's mass too, which the CoM sensor divides by
+              "payload3kg": {"trunk_kg": nominal["trunk_kg"] + 3.0, "robot_kg": nominal["robot_kg"] + 3.0},
               "floor_friction0.25": {"floor": np.full_like(nominal["floor"], 0.25)},
               "kd0.5": {"kd": nominal["kd"] * 0.5}, "kd2": {"kd": nominal["kd"] * 2.0},
               "motor0.8": {"kp": nominal["kp"] * 0.8, "kd": nominal["kd"] * 0.8}, "latency20ms": {"latency_s": 0.020},

@@ -34,6 +34,7 @@ def _trunk_payload(env, kg: float) -> None:
     trunk = env.dr.trunk
     for m in env.physics.models:
         m.body_mass[trunk] += kg
+        env.dr.update_subtree_masses(m)
 
 
 def _joint(env, field: str, value: float) -> None:

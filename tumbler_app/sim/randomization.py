@@ -111,6 +111,19 @@ class DomainRandomization:
         self.joint_damping = np.zeros(n)
         self.joint_frictionloss = np.zeros(n)
         self.armature_scale = np.ones(n)
+        # below[i, j]: body j is body i or one of its descendants
+        self.below = np.eye(base.nbody)
+        for b in range(1, base.nbody):
+            a = b
+            while a:
+                a = base.body_parentid[a]
+                self.below[a, b] = 1.0
+
+    def update_subtree_masses(self, model: mujoco.MjModel) -> None:
+        """Call after changing a body's mass: MuJoCo computes the subtree masses, which the CoM
+        sensor divides by, only when compiling.  The inverse weights it derives from masses then
+        too (mj_setConst) stay the nominal robot's, as every shipped figure was measured."""
+        model.body_subtreemass[:] = self.below @ model.body_mass
 
     def resample(self, rows: np.ndarray) -> None:
         r = self.ranges
@@ -162,6 +175,7 @@ class DomainRandomization:
             m.dof_damping[self.dofs] = self.damping0 + self.joint_damping[i]
             m.dof_frictionloss[self.dofs] = self.frictionloss0 + self.joint_frictionloss[i]
             m.dof_armature[self.dofs] = self.armature0 * self.armature_scale[i]
+            self.update_subtree_masses(m)
 
     def fix_floor_friction(self, mu: float) -> None:
         """Every env's floor friction mu, on an un-randomised env (a randomised one draws it at
