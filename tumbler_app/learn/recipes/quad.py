@@ -174,9 +174,14 @@ FIRM = Stage("firm", 300, init=TOUCHDOWN_65, env=replace(TOUCHDOWN.env, touchdow
 # quad.pt is this stage (docs/decisions.md, "The quad firm stage", "quad.pt is the firmsoup").
 FIRMSOUP = Stage("firmsoup", 0, init="checkpoints/train/quad-robust-firm/model_34.pt", average=(TOUCHDOWN_65,),
                  average_share=0.8, env=FIRM.env, ppo=FIRM.ppo)
+# The estimate stage learned CoM-CoP targets that the stale subtree masses had made wrong by up to
+# metres (docs/decisions.md, "The CoM sensor under randomised masses"): the recalibrate stage is
+# the estimate stage with them right, from the firmsoup's weights.
+RECALIBRATE = Stage("recalibrate", 100, init=FIRMSOUP.init, average=FIRMSOUP.average,
+                    average_share=FIRMSOUP.average_share, env=FIRM.env, ppo=replace(ESTIMATE.ppo))
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
-               FIRM, FIRMSOUP)
+               FIRM, FIRMSOUP, RECALIBRATE)
 
 
 def default_config() -> Recipe:
