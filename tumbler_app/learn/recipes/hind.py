@@ -332,11 +332,15 @@ STEADY = Stage("steady", 1000, init=SLIP.init, env=replace(FOOTING.env, uneven_t
 # 110's, with no training.  hind-robust.pt is this stage (docs/decisions.md, "The steadysoup stage").
 STEADYSOUP = Stage("steadysoup", 0, init=SLIP.init, average=("checkpoints/train/hind-robust-steady/model_110.pt",),
                    env=SETTLE.env, ppo=SETTLE.ppo)
+# As quad-robust's recalibrate stage (learn/recipes/quad.py): the estimator alone, on the CoM-CoP
+# targets made right, from the steadysoup's weights, on the steady stage's ground and robots.
+RECALIBRATE = Stage("recalibrate", 100, init=STEADYSOUP.init, average=STEADYSOUP.average, env=STEADY.env,
+                    ppo=replace(STEADYSOUP.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))
 ROBUST_THEN = (Stage("rearup", REARUP_ITERATIONS, env=REARUP_ENV, ppo=ROBUST_PPO), ALL_LEVELS, SHINS, RISE, STRIDE,
                SWITCH, BUMPS, CLEARANCE, TILES, TALLER, SWING, LIFT, LONG, FALL, HEAVY, GAINS, SETTLE,
                STILL, GRIP, RESETTLE, HIGH, PLATEAU, BROAD, NUDGE, BUMPY, FLATTER, HALF, SOUP,
                REBUMPY, RESOUP, STURDY, ANCESTOR, SOFT, SOFTSOUP,
-               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE, STEADY, STEADYSOUP)
+               SLIP, FOOTING, FOOTBUMPY, FEEL, CAREFUL, CONE, STEADY, STEADYSOUP, RECALIBRATE)
 
 
 def default_config() -> Recipe:
