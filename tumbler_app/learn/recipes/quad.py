@@ -179,9 +179,15 @@ FIRMSOUP = Stage("firmsoup", 0, init="checkpoints/train/quad-robust-firm/model_3
 # the estimate stage with them right, from the firmsoup's weights.
 RECALIBRATE = Stage("recalibrate", 100, init=FIRMSOUP.init, average=FIRMSOUP.average,
                     average_share=FIRMSOUP.average_share, env=FIRM.env, ppo=replace(ESTIMATE.ppo))
+# Not shipped: with right estimates the firmsoup's actor, trained on the wrong ones, walked the bumps
+# and tracked worse (docs/decisions.md, "The quad recalibrate stage"); its save 49 is kept in
+# checkpoints/train/quad-robust-recalibrate.  The readapt stage trains actor and estimator together
+# from that save, the firm stage's env and PPO, with the CoM-CoP rewards and targets right.
+RECALIBRATE_49 = "checkpoints/train/quad-robust-recalibrate/model_49.pt"
+READAPT = Stage("readapt", 150, init=RECALIBRATE_49, env=FIRM.env, ppo=FIRM.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
-               FIRM, FIRMSOUP, RECALIBRATE)
+               FIRM, FIRMSOUP, RECALIBRATE, READAPT)
 
 
 def default_config() -> Recipe:
