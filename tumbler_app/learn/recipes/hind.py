@@ -334,7 +334,7 @@ STEADYSOUP = Stage("steadysoup", 0, init=SLIP.init, average=("checkpoints/train/
                    env=SETTLE.env, ppo=SETTLE.ppo)
 # As quad-robust's recalibrate stage (learn/recipes/quad.py): the estimator alone, on the CoM-CoP
 # targets made right, from the steadysoup's weights, on the steady stage's ground and robots.  Not
-# shipped: stopped at 32, survival 0.99 -> 0.65 with the old actor on right estimates; no state kept
+# shipped: stopped at 32, the old actor fell far more often on right estimates; no state kept
 # (docs/decisions.md, "The quad recalibrate stage").
 RECALIBRATE = Stage("recalibrate", 100, init=STEADYSOUP.init, average=STEADYSOUP.average, env=STEADY.env,
                     ppo=replace(STEADYSOUP.ppo, beta=1.0, learning_rate=1e-4, schedule="fixed"))

@@ -178,7 +178,7 @@ FIRMSOUP = Stage("firmsoup", 0, init="checkpoints/train/quad-robust-firm/model_3
 # metres (docs/decisions.md, "The CoM sensor under randomised masses"): the recalibrate stage is
 # the estimate stage with them right, from the firmsoup's weights.
 RECALIBRATE = Stage("recalibrate", 100, init=FIRMSOUP.init, average=FIRMSOUP.average,
-                    average_share=FIRMSOUP.average_share, env=FIRM.env, ppo=replace(ESTIMATE.ppo))
+                    average_share=FIRMSOUP.average_share, env=FIRM.env, ppo=ESTIMATE.ppo)
 # Not shipped: with right estimates the firmsoup's actor, trained on the wrong ones, walked the bumps
 # and tracked worse (docs/decisions.md, "The quad recalibrate stage"); its save 49 is kept in
 # checkpoints/train/quad-robust-recalibrate.  The readapt stage trains actor and estimator together
