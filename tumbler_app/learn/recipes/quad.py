@@ -184,7 +184,7 @@ RECALIBRATE = Stage("recalibrate", 100, init=FIRMSOUP.init, average=FIRMSOUP.ave
 # checkpoints/train/quad-robust-recalibrate.  The readapt stage trains actor and estimator together
 # from that save, the firm stage's env and PPO, with the CoM-CoP rewards and targets right.
 RECALIBRATE_49 = "checkpoints/train/quad-robust-recalibrate/model_49.pt"
-READAPT = Stage("readapt", 150, init=RECALIBRATE_49, env=FIRM.env, ppo=FIRM.ppo)
+READAPT = Stage("readapt", 300, init=RECALIBRATE_49, env=FIRM.env, ppo=FIRM.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
                FIRM, FIRMSOUP, RECALIBRATE, READAPT)
