@@ -182,7 +182,10 @@ RECALIBRATE = Stage("recalibrate", 100, init=FIRMSOUP.init, average=FIRMSOUP.ave
 # Not shipped: with right estimates the firmsoup's actor, trained on the wrong ones, walked the bumps
 # and tracked worse (docs/decisions.md, "The quad recalibrate stage"); its save 49 is kept in
 # checkpoints/train/quad-robust-recalibrate.  The readapt stage trains actor and estimator together
-# from that save, the firm stage's env and PPO, with the CoM-CoP rewards and targets right.
+# from that save, the firm stage's env and PPO, with the CoM-CoP rewards and targets right.  Not
+# shipped: its saves, and their averages, walk the bumps well only as slowly as firm 34 did, or track
+# and fall on them; none beats the firmsoup on both.  Resume state checkpoints/train/quad-robust-readapt
+# at 300, with 75 and 112 kept (docs/decisions.md, "The quad readapt stage").
 RECALIBRATE_49 = "checkpoints/train/quad-robust-recalibrate/model_49.pt"
 READAPT = Stage("readapt", 300, init=RECALIBRATE_49, env=FIRM.env, ppo=FIRM.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
