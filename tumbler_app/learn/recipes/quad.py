@@ -188,9 +188,14 @@ RECALIBRATE = Stage("recalibrate", 100, init=FIRMSOUP.init, average=FIRMSOUP.ave
 # at 300, with 75 and 112 kept (docs/decisions.md, "The quad readapt stage").
 RECALIBRATE_49 = "checkpoints/train/quad-robust-recalibrate/model_49.pt"
 READAPT = Stage("readapt", 300, init=RECALIBRATE_49, env=FIRM.env, ppo=FIRM.ppo)
+# The readapt stage ran on the firm stage's touchdown penalty, under which firm 34 had slowed; the
+# retouch stage is the touchdown stage's env and PPO (the penalty at 0.5, under which touchdown 65
+# was trained) from readapt 75, the save that kept the pace.
+READAPT_75 = "checkpoints/train/quad-robust-readapt/model_75.pt"
+RETOUCH = Stage("retouch", 300, init=READAPT_75, env=TOUCHDOWN.env, ppo=TOUCHDOWN.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
                QUARTER, SWING, SWINGSOUP, TAKEOVER, HIGH, MEND, TOUCHDOWN, ESTIMATE_MIX, ESTIMATE,
-               FIRM, FIRMSOUP, RECALIBRATE, READAPT)
+               FIRM, FIRMSOUP, RECALIBRATE, READAPT, RETOUCH)
 
 
 def default_config() -> Recipe:
