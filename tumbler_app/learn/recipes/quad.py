@@ -190,7 +190,9 @@ RECALIBRATE_49 = "checkpoints/train/quad-robust-recalibrate/model_49.pt"
 READAPT = Stage("readapt", 300, init=RECALIBRATE_49, env=FIRM.env, ppo=FIRM.ppo)
 # The readapt stage ran on the firm stage's touchdown penalty, under which firm 34 had slowed; the
 # retouch stage is the touchdown stage's env and PPO (the penalty at 0.5, under which touchdown 65
-# was trained) from readapt 75, the save that kept the pace.
+# was trained) from readapt 75, the save that kept the pace.  Not shipped: stopped at 224, it slowed
+# as readapt had and did not hold the bumps better; no state kept (docs/decisions.md, "The quad
+# readapt stage").
 READAPT_75 = "checkpoints/train/quad-robust-readapt/model_75.pt"
 RETOUCH = Stage("retouch", 300, init=READAPT_75, env=TOUCHDOWN.env, ppo=TOUCHDOWN.ppo)
 ROBUST_THEN = (ROBUST_HANDOVER, REHANDOVER, TERRAIN, ALL_LEVELS, SHINS, FALL, FALL_368, CALM, MIRROR, BUMPY,
